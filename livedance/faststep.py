@@ -1,145 +1,168 @@
-"""The LSTM models' ``step`` for one stream, in numpy: the same arithmetic as ``DanceModel._step``.
+"""The LSTM models' ``step`` for one stream, compiled: the same arithmetic as ``DanceModel._step``.
 
 At batch 1 eager PyTorch spends almost all of a step on per-operation overhead (some 100 small
-operations per frame, ~10 us each on a slow core), not on arithmetic. ``FastStep`` runs the very
-same network with the trained weights as numpy float32 arrays and a few algebraic shortcuts that
-change no result beyond float rounding:
+operations per frame, 3-20 us each on a slow core), not on arithmetic, and numpy still pays
+about 2 us for each of its ~70 calls. ``FastStep`` runs the very same network, with the trained
+weights as float32 arrays, in one function compiled by numba (``livedance.stepkernel``): no call per operation,
+nothing allocated per frame, one thread. A few algebraic shortcuts change no result beyond
+float rounding:
 
-- an LSTM layer is one matrix-vector product of ``[x, h, 1]`` with ``[W | b]``; the three sigmoid
-  gates come from the same ``tanh`` as the cell candidate (``sigmoid(x) = (1 + tanh(x / 2)) / 2``,
-  the halving folded into the weights);
-- self-attention is linear in each window row before the softmax, so every row's query, key,
-  value and output-projected value are computed once, when the row enters the window, and kept
-  in a ring buffer next to it (attention does not depend on the order of the rows, so the ring
-  needs no shifting);
-- the decoder's key projection is moved onto the query (``(K Wk^T) q = K (Wk^T q)``).
+- self-attention is linear in each window row before the softmax, so every row's query, key and
+  output-projected value (output bias folded in: softmax rows sum to 1) are computed once, by
+  one product, when the row enters the window, and kept in a ring buffer next to it (attention
+  does not depend on the order of the rows, so the ring needs no shifting);
+- the decoder attention's query and key projections are one (H, H) matrix
+  (``(K Wk^T) (Wq h + b) = K (Wk^T Wq h + Wk^T b)``), applied to the decoder's top state in the
+  same product as the output layer (both read it), one step ahead;
+- ``tanh(x) = 2 sigmoid(2x) - 1``, so every activation is one vectorised ``exp``.
 
-It serves the recurrent architectures (``lstm-sa``, ``lstm``, ``am``); ``Dancer`` uses it for
-both live steps and offline generation, so both run one code path, and
-``tests/test_faststep.py`` checks it against ``DanceModel.generate``.
+``FastStep.run`` steps through any number of frames; ``FastStep.step`` is ``run`` on one frame,
+so the live step and offline generation run one compiled code path. It serves the recurrent
+architectures (``lstm-sa``, ``lstm``, ``am``); ``tests/test_faststep.py`` checks it against
+``DanceModel.generate``. The compiled code is cached on disk by numba (next to this file, or in
+the user's cache when that is read-only), so only the first use after an install compiles.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from livedance.model import DanceModel
+from livedance.model import DanceModel, ModelConfig
 
 FAST_ARCHS: tuple[str, ...] = ("lstm-sa", "lstm", "am")
+_ARCH_CODE = {"lstm": 0, "am": 1, "lstm-sa": 2}
 
 
-def _f32(t) -> np.ndarray:
-    return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=np.float32)
+def _f64(t) -> np.ndarray:
+    return t.detach().cpu().double().numpy()
+
+
+def _f32(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float32)
 
 
 class _Stack:
-    """Stacked LSTM cells: per layer one (4H, n_in + H + 1) matrix, sigmoid rows halved."""
+    """Stacked LSTM weights, transposed for ``x @ w``, split into input and recurrent rows."""
 
     def __init__(self, stack) -> None:
         self.H = H = stack.hidden
-        self.mats = []
+        self.layers = len(stack.gates)
+        xs, hs, bs = [], [], []
         for lin in stack.gates:
-            w = np.concatenate([_f32(lin.weight), _f32(lin.bias)[:, None]], axis=1)
-            w[: 3 * H] *= 0.5  # gates (i, f, o): sigmoid(x) = 0.5 + 0.5 * tanh(x / 2)
-            self.mats.append(w)
-        self._one = np.ones(1, np.float32)
-
-    def step(self, x: np.ndarray, hs: list, cs: list) -> np.ndarray:
-        H = self.H
-        for i, w in enumerate(self.mats):
-            t = np.tanh(w @ np.concatenate((x, hs[i], self._one)))  # (4H,)
-            s = t[: 3 * H] * 0.5 + 0.5  # input, forget, output gates
-            c = s[H : 2 * H] * cs[i] + s[:H] * t[3 * H :]
-            x = s[2 * H :] * np.tanh(c)
-            hs[i], cs[i] = x, c
-        return x
+            w = _f32(_f64(lin.weight).T)  # (n + H, 4H): rows of the input, then of h
+            xs.append(np.ascontiguousarray(w[:-H]))
+            hs.append(np.ascontiguousarray(w[-H:]))
+            bs.append(_f32(_f64(lin.bias)))
+        deeper_x = np.stack(xs[1:]) if self.layers > 1 else np.zeros((0, H, 4 * H), np.float32)
+        deeper_h = np.stack(hs[1:]) if self.layers > 1 else np.zeros((0, H, 4 * H), np.float32)
+        self.weights = (xs[0], hs[0], deeper_x, deeper_h)
+        self.bias = np.stack(bs)  # (layers, 4H)
 
 
 class FastState:
-    """Where one stream stands: LSTM cells, the attention ring and the last pose."""
+    """Where one stream stands: LSTM states, the attention ring, the next query, the last pose."""
 
     def __init__(self, fs: FastStep) -> None:
-        H, L = fs.H, fs.lookback
-        z = np.zeros(H, np.float32)
-        self.enc_h = [z.copy() for _ in fs.enc.mats]
-        self.enc_c = [z.copy() for _ in fs.enc.mats]
-        self.dec_h = [z.copy() for _ in fs.dec.mats]
-        self.dec_c = [z.copy() for _ in fs.dec.mats]
-        self.prev = np.zeros(fs.P, np.float32)
-        self.pos = 0  # next ring row to overwrite
-        if fs.arch != "lstm":
-            self.window = np.zeros((L, H), np.float32)  # encoder outputs, ring of L rows
-        if fs.arch == "lstm-sa":
-            # rows that entered as zeros (a fresh window) project to the biases alone
-            self.q = np.broadcast_to(fs.bq_s, (L, H)).copy()  # queries (scaled)
-            self.k = np.broadcast_to(fs.bk_s, (L, H)).copy()  # keys
-            self.vp = np.broadcast_to(fs.bvp, (L, H)).copy()  # values through the projection
+        H, L, P = fs.H, fs.lookback, fs.P
+        self.enc_h = np.zeros((fs.enc.layers, H), np.float32)
+        self.enc_c = np.zeros((fs.enc.layers, H), np.float32)
+        self.dec_h = np.zeros((fs.dec.layers, H), np.float32)
+        self.dec_c = np.zeros((fs.dec.layers, H), np.float32)
+        self.prev = np.zeros(P, np.float32)  # the fed-back pose
+        self.r = fs.head_b[P:].copy()  # a fresh decoder state is zeros: the query's bias alone
+        self.pos = np.zeros(1, np.int64)  # next ring row to overwrite
+        self.window = np.zeros((L, H), np.float32)  # encoder outputs, ring of L rows
+        # per row [query (scaled), key, value through the output projection + its bias];
+        # rows that entered as zeros (a fresh window) project to the biases alone
+        self.qkv = np.broadcast_to(fs.qkv_b, (L, len(fs.qkv_b))).copy()
 
 
 class FastStep:
-    """``DanceModel._step`` for one stream in numpy; see the module docstring."""
+    """``DanceModel._step`` for one stream, compiled; see the module docstring."""
 
     def __init__(self, model: DanceModel) -> None:
         cfg = model.config
         if cfg.arch not in FAST_ARCHS:
             raise ValueError(f"no fast step for arch {cfg.arch!r}")
         self.arch = cfg.arch
-        self.H, self.lookback, self.P = cfg.hidden, cfg.lookback, cfg.pose_dim
+        self.H, self.lookback, self.P, self.F = (
+            cfg.hidden,
+            cfg.lookback,
+            cfg.pose_dim,
+            cfg.n_features,
+        )
+        H = self.H
         self.residual = cfg.residual
         self.pose_to_decoder = cfg.pose_to_decoder
         self.enc = _Stack(model.encoder)
         self.dec = _Stack(model.decoder)
-        self.head_w, self.head_b = _f32(model.head.weight), _f32(model.head.bias)
-        H = self.H
+        hw, hb = _f64(model.head.weight), _f64(model.head.bias)  # (P, H), (P,)
+        cols_w, cols_b = [hw.T], [hb]
         if cfg.arch in ("lstm-sa", "am"):
-            self.aq_w, self.aq_b = _f32(model.attn.q.weight), _f32(model.attn.q.bias)
-            self.ak_w = _f32(model.attn.k.weight)
-            self.a_scale = np.float32(model.attn.scale)
+            a = model.attn
+            wq, bq, wk = _f64(a.q.weight), _f64(a.q.bias), _f64(a.k.weight)
+            cols_w.append(a.scale * (wq.T @ wk))  # h -> query over the keys, (H, H)
+            cols_b.append(a.scale * (bq @ wk))
+        self.head_w = _f32(np.hstack(cols_w))  # (H, P [+ H])
+        self.head_b = _f32(np.concatenate(cols_b))
         if cfg.arch == "lstm-sa":
             sa = model.self_attn
-            w, b = _f32(sa.qkv.weight), _f32(sa.qkv.bias)
-            scale = np.float32(sa.scale)
-            self.wq_s, self.bq_s = w[:H] * scale, b[:H] * scale  # queries pre-scaled
-            self.wk, self.bk_s = w[H : 2 * H], b[H : 2 * H]
-            wp, bp = _f32(sa.proj.weight), _f32(sa.proj.bias)
-            self.wvp = wp @ w[2 * H :]  # value then output projection: one (H, H) matrix
-            self.bvp = wp @ b[2 * H :]
-            self.bp = bp
+            w, b = _f64(sa.qkv.weight), _f64(sa.qkv.bias)
+            wp, bp = _f64(sa.proj.weight), _f64(sa.proj.bias)
+            wq, wk, wv = w[:H] * sa.scale, w[H : 2 * H], w[2 * H :]
+            bq, bk, bv = b[:H] * sa.scale, b[H : 2 * H], b[2 * H :]
+            self.qkv_w = _f32(np.hstack([wq.T, wk.T, (wp @ wv).T]))  # (H, 3H)
+            self.qkv_b = _f32(np.concatenate([bq, bk, wp @ bv + bp]))
+        else:
+            self.qkv_w = np.zeros((H, 0), np.float32)
+            self.qkv_b = np.zeros(0, np.float32)
+        self._code = _ARCH_CODE[cfg.arch]
+        from livedance.stepkernel import run_frames  # imports numba: only when needed
+
+        self._run = run_frames
+        self.run(np.zeros((1, self.F), np.float32), self.init_state())  # compile or load now
 
     def init_state(self) -> FastState:
         return FastState(self)
 
+    def run(self, frames: np.ndarray, st: FastState) -> np.ndarray:
+        """Normalised features (T, F) float32 -> normalised poses (T, P); updates ``st``."""
+        frames = np.ascontiguousarray(frames, dtype=np.float32)
+        out = np.empty((len(frames), self.P), np.float32)
+        self._run(
+            frames,
+            out,
+            self._code,
+            self.residual,
+            self.pose_to_decoder,
+            self.enc.weights,
+            self.enc.bias,
+            st.enc_h,
+            st.enc_c,
+            self.dec.weights,
+            self.dec.bias,
+            st.dec_h,
+            st.dec_c,
+            self.head_w,
+            self.head_b,
+            self.qkv_w,
+            self.qkv_b,
+            st.window,
+            st.qkv,
+            st.r,
+            st.prev,
+            st.pos,
+        )
+        return out
+
     def step(self, music: np.ndarray, st: FastState) -> np.ndarray:
         """Normalised features (F,) float32 -> normalised pose (P,); updates ``st`` in place."""
-        prev = st.prev
-        e = self.enc.step(np.concatenate((music, prev)), st.enc_h, st.enc_c)  # (H,)
-        if self.arch == "lstm":
-            ctx = e
-        else:
-            i = st.pos
-            st.window[i] = e
-            st.pos = (i + 1) % self.lookback
-            keys = st.window
-            if self.arch == "lstm-sa":
-                st.q[i] = self.wq_s @ e + self.bq_s
-                st.k[i] = self.wk @ e + self.bk_s
-                st.vp[i] = self.wvp @ e + self.bvp
-                s = st.q @ st.k.T  # (L, L), scaled
-                s = np.exp(s - s.max(axis=1, keepdims=True))
-                s /= s.sum(axis=1, keepdims=True)
-                keys = st.window + s @ st.vp + self.bp  # (L, H)
-            q = self.aq_w @ st.dec_h[-1] + self.aq_b  # query: decoder top h
-            a = keys @ (q @ self.ak_w) * self.a_scale  # (L,)
-            a = np.exp(a - a.max())
-            ctx = (a / a.sum()) @ keys  # (H,)
-        if self.pose_to_decoder:
-            ctx = np.concatenate((ctx, prev))
-        d = self.dec.step(ctx, st.dec_h, st.dec_c)
-        y = self.head_w @ d + self.head_b
-        if self.residual:
-            y = prev + y
-        st.prev = y
-        return y
+        return self.run(music[None], st)[0]
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the step, so that the first real use starts at once."""
+    FastStep(DanceModel(ModelConfig(arch="lstm-sa", hidden=8, lookback=2)))
 
 
 def fast_step_for(model: DanceModel) -> FastStep | None:
@@ -147,4 +170,4 @@ def fast_step_for(model: DanceModel) -> FastStep | None:
     return FastStep(model) if model.config.arch in FAST_ARCHS else None
 
 
-__all__ = ["FAST_ARCHS", "FastState", "FastStep", "fast_step_for"]
+__all__ = ["FAST_ARCHS", "FastState", "FastStep", "fast_step_for", "warm_up"]

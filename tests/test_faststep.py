@@ -1,4 +1,4 @@
-"""Tests of livedance.faststep: the numpy step is the PyTorch network, frame for frame."""
+"""Tests of livedance.faststep: the compiled step is the PyTorch network, frame for frame."""
 
 from __future__ import annotations
 
@@ -14,7 +14,12 @@ from livedance.model import DanceModel, ModelConfig
 @pytest.mark.parametrize("arch", FAST_ARCHS)
 @pytest.mark.parametrize(
     "variant",
-    [{}, {"residual": True, "pose_to_decoder": False}, {"hidden": 16, "lookback": 3}],
+    [
+        {},
+        {"residual": True, "pose_to_decoder": False},
+        {"hidden": 16, "lookback": 3},
+        {"enc_layers": 1, "dec_layers": 2, "hidden": 12, "lookback": 1},
+    ],
 )
 def test_fast_step_equals_the_torch_model(arch: str, variant: dict) -> None:
     torch.manual_seed(3)
@@ -33,13 +38,33 @@ def test_fast_step_equals_the_torch_model(arch: str, variant: dict) -> None:
     assert np.abs(np.diff(out, axis=0)).mean() > 1e-3  # the poses do change
 
 
+@pytest.mark.parametrize("arch", FAST_ARCHS)
+def test_run_over_many_frames_is_stepping_frame_by_frame(arch: str) -> None:
+    torch.manual_seed(5)
+    fs = FastStep(DanceModel(ModelConfig(arch=arch, n_features=28, pose_dim=73, lookback=4)))
+    feats = np.random.default_rng(2).normal(size=(60, 28)).astype(np.float32)
+    a, b = fs.init_state(), fs.init_state()
+    whole = fs.run(feats, a)
+    stepped = np.stack([fs.step(f, b) for f in feats])
+    np.testing.assert_array_equal(whole, stepped)  # one compiled path, bit for bit
+    for name in ("enc_h", "enc_c", "dec_h", "dec_c", "prev", "window", "qkv", "r", "pos"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    # a state carries on: the second half after the first equals the whole
+    c = fs.init_state()
+    halves = np.concatenate([fs.run(feats[:25], c), fs.run(feats[25:], c)])
+    np.testing.assert_array_equal(halves, whole)
+    # any dtype and memory layout of the frames is accepted
+    f64 = np.asfortranarray(feats.astype(np.float64))
+    np.testing.assert_allclose(fs.run(f64, fs.init_state()), whole, rtol=1e-6, atol=1e-6)
+
+
 def test_state_is_fixed_size_and_other_archs_have_no_fast_step() -> None:
     model = DanceModel(ModelConfig(arch="lstm-sa", lookback=5)).eval()
     fs = FastStep(model)
     st = fs.init_state()
     for f in np.random.default_rng(0).normal(size=(40, 28)).astype(np.float32):
         fs.step(f, st)
-    assert st.window.shape == (5, 128) and st.q.shape == (5, 128) and 0 <= st.pos < 5
+    assert st.window.shape == (5, 128) and st.qkv.shape == (5, 3 * 128) and 0 <= st.pos < 5
     for arch in ("sa", "cnn"):
         assert fast_step_for(DanceModel(ModelConfig(arch=arch))) is None
         with pytest.raises(ValueError, match=arch):
