@@ -362,9 +362,9 @@ class Dancer:
     """A trained model ready to dance: raw features in, poses in skeleton units out.
 
     Uses one CPU thread by default (``threads``) and never builds an autograd graph. The
-    recurrent architectures step in numpy (``livedance.faststep``, the same network without
-    PyTorch's per-operation overhead; ``fast=False`` keeps ``DanceModel.step``); live steps and
-    ``generate`` run the same step, frame after frame. When the
+    recurrent architectures step in compiled code (``livedance.faststep``, the same network
+    without PyTorch's per-operation overhead; ``fast=False`` keeps ``DanceModel.step``); live
+    steps and ``generate`` run the same step, frame after frame. When the
     checkpoint has a rig (``livedance.rig``) every bone of the output is held to the training
     data's length (``rigid``, default on); the network's own feedback is left as it made it.
     """
@@ -444,8 +444,9 @@ class Dancer:
     def generate(self, features: np.ndarray, seed: int = 0) -> tuple[np.ndarray, np.ndarray | None]:
         """Raw features (T, F) -> joints (T, J, D) and root (T, 3) | None, from a fresh stream.
 
-        Runs the live ``step`` frame after frame (the numpy one where the architecture has it,
-        else ``DanceModel.generate``, which unrolls the same ``_step``).
+        Runs the live step frame after frame: ``FastStep.run``, the compiled step looping over
+        the frames inside one call, where the architecture has it (bit for bit what ``step``
+        gives frame by frame), else ``DanceModel.generate``, which unrolls the same ``_step``.
         """
         f = np.asarray(features, dtype=np.float32)
         if f.ndim != 2 or f.shape[1] != len(self._fmean):
@@ -453,9 +454,7 @@ class Dancer:
         self.reset(seed)
         x = self._normalise(f)  # (T, F): the same numbers as frame by frame
         if self.fast is not None:
-            y = np.empty((len(x), len(self._pmean)), np.float32)
-            for t, row in enumerate(x):
-                y[t] = self._step_normalised(row)
+            y = self.fast.run(x, self.state)
         else:
             with torch.inference_mode():
                 y = self.model.generate(torch.from_numpy(x)).numpy()
