@@ -11,6 +11,11 @@ Chains the checkpoint's test-split songs (looping them) into one stream of at le
   kinetic features (each song generated separately), as a multiple of the same distance
   between the real dances of those songs.
 
+Free generation is chaotic (a change in float rounding gives another trajectory after a few
+seconds), so one 10-minute run is one sample: with ``--orders N`` (default: one per test song)
+the check is repeated with the chain starting at each song in turn, and the windows outside
+0.5x..2x are counted over all the runs.
+
     .venv/bin/python benchmarks/bench_longrun.py [--model models/lstm-sa-dwm23.pt]
 """
 
@@ -168,6 +173,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "dwm"))
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--no-rig", action="store_true", help="the network's raw joints")
+    ap.add_argument(
+        "--orders", type=int, help="chain orders to run (default: one per test song, 1: one run)"
+    )
     args = ap.parse_args(argv)
     dancer = load_dancer(args.model, rigid=not args.no_rig)
     tr = dancer.checkpoint.training.get("train_config", {})
@@ -181,7 +189,33 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"model {args.model} ({dancer.arch}); test songs: {', '.join(s.name for s in split.test)}"
     )
-    print(report(evaluate_longrun(dancer, seqs, split.test, args.minutes)))
+    first = evaluate_longrun(dancer, seqs, split.test, args.minutes)
+    print(report(first))
+    orders = len(split.test) if args.orders is None else max(1, args.orders)
+    if orders > 1:
+        print(f"\nthe same {args.minutes:g} minutes, the chain starting at each test song in turn:")
+        runs = [first]
+        for k in range(1, orders):
+            order = split.test[k % len(split.test) :] + split.test[: k % len(split.test)]
+            runs.append(evaluate_longrun(dancer, seqs, order, args.minutes))
+        for k, r in enumerate(runs):
+            w = r.window_ratios
+            out = int(np.sum((w < 0.5) | (w > 2.0)))
+            print(
+                f"  from {split.test[k % len(split.test)].name:<12} min {w.min():.2f}x, "
+                f"median {np.median(w):.2f}x, max {w.max():.2f}x, {out} of {len(w)} outside, "
+                f"NaN: {'yes' if r.nan else 'no'}, bones: {'PASS' if r.bones_ok else 'FAIL'}"
+            )
+        w = np.concatenate([r.window_ratios for r in runs])
+        out = int(np.sum((w < 0.5) | (w > 2.0)))
+        t = np.concatenate([r.true_ratios for r in runs])
+        t_out = int(np.sum((t < 0.5) | (t > 2.0)))
+        print(
+            f"  all {orders} runs: {out} of {len(w)} windows outside 0.5x..2x "
+            f"({100 * out / len(w):.1f}%), min {w.min():.2f}x, median {np.median(w):.2f}x\n"
+            f"  (the real dances, chained alike: {t_out} of {len(t)} outside, "
+            f"min {t.min():.2f}x, median {np.median(t):.2f}x)"
+        )
     return 0
 
 

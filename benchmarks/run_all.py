@@ -18,7 +18,7 @@ HERE = Path(__file__).resolve().parent
 QUICK = {
     "bench_features.py": ["--songs", "1"],
     "bench_live.py": ["--duration", "30"],
-    "bench_longrun.py": ["--minutes", "2"],
+    "bench_longrun.py": ["--minutes", "2", "--orders", "2"],
     "bench_replay.py": ["--seconds", "60"],
 }
 
