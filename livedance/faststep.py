@@ -3,9 +3,9 @@
 At batch 1 eager PyTorch spends almost all of a step on per-operation overhead (some 100 small
 operations per frame, 3-20 us each on a slow core), not on arithmetic, and numpy still pays
 about 2 us for each of its ~70 calls. ``FastStep`` runs the very same network, with the trained
-weights as float32 arrays, in one function compiled by numba (``livedance.stepkernel``): no call per operation,
-nothing allocated per frame, one thread. A few algebraic shortcuts change no result beyond
-float rounding:
+weights as float32 arrays, in one function compiled by numba (``livedance.stepkernel``): no
+call per operation, nothing allocated per frame, one thread. A few algebraic shortcuts change
+no result beyond float rounding:
 
 - self-attention is linear in each window row before the softmax, so every row's query, key and
   output-projected value (output bias folded in: softmax rows sum to 1) are computed once, by

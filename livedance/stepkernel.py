@@ -112,6 +112,9 @@ def run_frames(
             i = pos[0]
             window[i] = e
             pos[0] = (i + 1) % L
+            # The two attentions below are the same softmax-weighted sum written out twice: a
+            # shared helper taking array views ran the whole frame 1.5x slower (numba cannot
+            # vectorise over views of unknown layout), and changed the float rounding.
             if arch == 2:  # lstm-sa: keys = window + self-attention(window)
                 qkv[i] = qkv_b
                 _addmv(e, qkv_w, qkv[i])
