@@ -101,8 +101,9 @@ def evaluate_longrun(dancer: Dancer, all_seqs: list, test: list, minutes: float 
         rig_shift = float(np.linalg.norm(joints - raw, axis=-1).mean())
     nan = bool(np.isnan(joints).any())
     w = int(round(WINDOW_S * fps))
-    ratios = window_means(joint_speed(joints, fps)[1:], w) / data_speed
-    true_speed = chain([joint_speed(s.poses, fps)[1:] for s in test], n)
+    gen_speed = joint_speed(joints, fps)[1:]  # (n - 1,): frame-to-frame speeds
+    ratios = window_means(gen_speed, w) / data_speed
+    true_speed = chain([joint_speed(s.poses, fps)[1:] for s in test], len(gen_speed))
     true_ratios = window_means(true_speed, w) / data_speed
     true_len = np.concatenate([sk.bone_lengths(s.poses) for s in all_seqs])  # (N, B)
     mean_len = true_len.mean(0)
