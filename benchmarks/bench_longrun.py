@@ -39,6 +39,11 @@ from livedance.metrics import diversity, joint_speed, kinetic_features, normalis
 WINDOW_S = 10.0
 
 
+def n_outside(ratios: np.ndarray) -> int:
+    """Windows whose speed ratio is not inside the target band 0.5x..2x (NaN counts as outside)."""
+    return int(np.sum(~((ratios >= 0.5) & (ratios <= 2.0))))
+
+
 @dataclass
 class LongRun:
     minutes: float
@@ -57,8 +62,7 @@ class LongRun:
 
     @property
     def speed_ok(self) -> bool:
-        r = self.window_ratios
-        return bool(len(r) and np.all((r >= 0.5) & (r <= 2.0)))
+        return bool(len(self.window_ratios) and n_outside(self.window_ratios) == 0)
 
     @property
     def bones_ok(self) -> bool:
@@ -142,7 +146,7 @@ def report(r: LongRun) -> str:
         f"min {r.window_ratios.min():.2f}x, median {np.median(r.window_ratios):.2f}x, "
         f"max {r.window_ratios.max():.2f}x (target 0.5x..2x) -> "
         f"{'PASS' if r.speed_ok else 'FAIL'} "
-        f"({int(np.sum((r.window_ratios < 0.5) | (r.window_ratios > 2.0)))} windows outside)",
+        f"({n_outside(r.window_ratios)} windows outside)",
         f"  (the real dances of these songs, chained alike: min {r.true_ratios.min():.2f}x, "
         f"median {np.median(r.true_ratios):.2f}x, max {r.true_ratios.max():.2f}x)",
         "",
@@ -201,16 +205,15 @@ def main(argv: list[str] | None = None) -> int:
             runs.append(evaluate_longrun(dancer, seqs, order, args.minutes))
         for k, r in enumerate(runs):
             w = r.window_ratios
-            out = int(np.sum((w < 0.5) | (w > 2.0)))
+            out = n_outside(w)
             print(
                 f"  from {split.test[k % len(split.test)].name:<12} min {w.min():.2f}x, "
                 f"median {np.median(w):.2f}x, max {w.max():.2f}x, {out} of {len(w)} outside, "
                 f"NaN: {'yes' if r.nan else 'no'}, bones: {'PASS' if r.bones_ok else 'FAIL'}"
             )
         w = np.concatenate([r.window_ratios for r in runs])
-        out = int(np.sum((w < 0.5) | (w > 2.0)))
         t = np.concatenate([r.true_ratios for r in runs])
-        t_out = int(np.sum((t < 0.5) | (t > 2.0)))
+        out, t_out = n_outside(w), n_outside(t)
         print(
             f"  all {orders} runs: {out} of {len(w)} windows outside 0.5x..2x "
             f"({100 * out / len(w):.1f}%), min {w.min():.2f}x, median {np.median(w):.2f}x\n"

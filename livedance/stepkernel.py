@@ -12,6 +12,7 @@ import numba
 import numpy as np
 
 _jit = numba.njit(cache=True, fastmath=True, nogil=True)
+_jit_inlined = numba.njit(cache=True, fastmath=True, nogil=True, inline="always")
 
 
 @_jit
@@ -57,6 +58,32 @@ def _stack(x, w0x, w0h, wrx, wrh, b, hs, cs, z):
         _cell(hs[k - 1], wrx[k - 1], wrh[k - 1], b[k], hs[k], cs[k], z)
 
 
+@_jit_inlined  # inlined into run_frames: as a call it cost the frame 28%
+def _attend(q, kv, k_at, v_at, H, s, out):
+    """out[:H] += softmax_l(q[:H] . kv[l, k_at:k_at+H]) weighted sum of kv[l, v_at:v_at+H].
+
+    One query over the L rows of ``kv``, which holds the keys and the values side by side at
+    column offsets ``k_at`` and ``v_at``; ``s`` (L,) is scratch. Whole arrays and offsets rather
+    than column views, so that numba keeps them contiguous and vectorises the sums.
+    """
+    L = kv.shape[0]
+    mx = np.float32(-np.inf)
+    for row in range(L):
+        acc = np.float32(0.0)
+        for j in range(H):
+            acc += q[j] * kv[row, k_at + j]
+        s[row] = acc
+        mx = max(mx, acc)
+    tot = np.float32(0.0)
+    for row in range(L):
+        s[row] = np.exp(s[row] - mx)
+        tot += s[row]
+    for row in range(L):
+        w = s[row] / tot
+        for j in range(H):
+            out[j] += w * kv[row, v_at + j]
+
+
 @_jit
 def run_frames(
     frames,
@@ -99,7 +126,6 @@ def run_frames(
     xd = np.empty(H + P if pose_to_decoder else H, np.float32)
     keys = np.empty((L, H), np.float32)
     s = np.empty(L, np.float32)
-    a = np.empty(L, np.float32)
     yr = np.empty(head_b.shape[0], np.float32)
     for t in range(T):
         xe[:F] = frames[t]
@@ -112,48 +138,16 @@ def run_frames(
             i = pos[0]
             window[i] = e
             pos[0] = (i + 1) % L
-            # The two attentions below are the same softmax-weighted sum written out twice: a
-            # shared helper taking array views ran the whole frame 1.5x slower (numba cannot
-            # vectorise over views of unknown layout), and changed the float rounding.
             if arch == 2:  # lstm-sa: keys = window + self-attention(window)
                 qkv[i] = qkv_b
                 _addmv(e, qkv_w, qkv[i])
                 for row in range(L):
-                    mx = np.float32(-np.inf)
-                    for col in range(L):
-                        v = np.float32(0.0)
-                        for j in range(H):
-                            v += qkv[row, j] * qkv[col, H + j]
-                        s[col] = v
-                        mx = max(mx, v)
-                    tot = np.float32(0.0)
-                    for col in range(L):
-                        s[col] = np.exp(s[col] - mx)
-                        tot += s[col]
-                    for j in range(H):
-                        keys[row, j] = window[row, j]
-                    for col in range(L):
-                        wgt = s[col] / tot
-                        for j in range(H):
-                            keys[row, j] += wgt * qkv[col, 2 * H + j]
+                    keys[row] = window[row]
+                    _attend(qkv[row], qkv, H, 2 * H, H, s, keys[row])
             else:  # am: attention straight over the encoder states
                 keys[:] = window
-            mx = np.float32(-np.inf)
-            for row in range(L):
-                v = np.float32(0.0)
-                for j in range(H):
-                    v += keys[row, j] * r[j]
-                a[row] = v
-                mx = max(mx, v)
-            tot = np.float32(0.0)
-            for row in range(L):
-                a[row] = np.exp(a[row] - mx)
-                tot += a[row]
             xd[:H] = 0.0
-            for row in range(L):
-                wgt = a[row] / tot
-                for j in range(H):
-                    xd[j] += wgt * keys[row, j]
+            _attend(r, keys, 0, 0, H, s, xd)
         if pose_to_decoder:
             xd[H:] = prev
         _stack(xd, d0x, d0h, drx, drh, db, dhs, dcs, z)
