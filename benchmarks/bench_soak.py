@@ -1,18 +1,39 @@
 """The one-hour soak: live on the virtual microphone with the window, two OSC targets (one
 absent), and faults injected on a schedule.
 
-    .venv/bin/python benchmarks/bench_soak.py [--minutes 60] [--model PATH]
+    SOAK_WATCHDOG_S=4200 .venv/bin/python benchmarks/bench_soak.py [--minutes 60] [--model PATH]
+        [--raw FILE.npz]
 
 A private PulseAudio server plays the shared songs, chained into one stream, into a null sink;
 ``livedance live`` records its monitor, draws the window on a private Xvfb display and sends
 OSC to a receiver in this process and to a port nobody listens on. At 1/6, 2/6, 3/6 and 4/6 of
-the run it injects: a 2-s SIGSTOP, an 8-s SIGSTOP, a 3-s suspend of the sink, the sink unloaded
-and loaded again 3 s later. Reported: input overflows, frames missing outside the faults, RSS
-growth after the first minute, the OSC frame rate of every minute, the arrival delay of frames
-against the audio clock per 10 minutes (p99, relative to the run's smallest: the receiver's
-view of latency), and after each fault how long until frames are back on time once the audio
-has returned. Targets (issue 14): 0 overflows, 0 skipped outside the faults, RSS growth < 5 MB,
-25 +/- 0.25 frames per second in every minute without a fault, back within 1 s.
+the run (10, 20, 30, 40 minutes of an hour) it injects: a 2-s SIGSTOP, an 8-s SIGSTOP, a 3-s
+suspend of the sink, the sink unloaded and loaded again 3 s later.
+
+Every timing is on ONE clock, the monotonic clock this process and ``livedance live`` share
+(PortAudio's stream clock is the system's monotonic clock, ``audio.capture``). For each
+``/livedance/frame`` the receiver notes its arrival A (monotonic) and its audio time k / fps.
+Between two faults the audio time line advances with the null sink, which renders on the
+monotonic clock, so ``offset = A - k / fps`` is the frame's latency plus a constant: its
+spread is the latency's spread. The constant changes only where a fault moves the time line
+(audio lost or silence filled in), so it is taken afresh in every clean minute (its smallest
+value there) and the residual drift of the floor is reported. Measures:
+
+- lateness p50 / p99 per 10 minutes: ``offset`` minus the floor of its minute (how much later
+  than the minute's most punctual frame each frame arrived; the absolute floor, ADC to send, is
+  the live summary's latency p50, a few ms). Fault windows are left out.
+- after each fault, back on time: seconds from the audio returning (SIGCONT sent, the sink
+  resumed, the sink loaded again and playing) to the first frame from which one second of
+  frames arrives complete (>= 24 frames, consecutive indices) and each within 0.1 s of the
+  offset that the show keeps after the fault (the median over 5..35 s after). The shift of that
+  offset against the one before the fault is reported too: the audio time the fault cost.
+- the OSC rate of every minute (counted from the first frame), skipped frames outside the fault
+  windows (index jumps seen by the receiver), RSS every 10 s (growth after the first minute,
+  and over the second half: a leak grows steadily, an allocator's warm-up levels off), and the
+  live process's own counters and its ADC-to-send latency (``--summary``, ``/livedance/stats``).
+
+Targets (issue 14): 0 overflows, 0 skipped outside the faults, RSS growth < 5 MB,
+25 +/- 0.25 frames per second in every minute (fault minutes marked), back within 1 s.
 """
 
 from __future__ import annotations
@@ -21,10 +42,12 @@ import argparse
 import json
 import os
 import signal
+import struct
 import subprocess
 import sys
 import tempfile
 import time
+from array import array
 from pathlib import Path
 
 import numpy as np
@@ -37,11 +60,40 @@ from pulse import VirtualMic, missing_tools, write_playlist  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data" / "dwm"
 FPS = 25.0
+FRAME_MSG = b"/livedance/frame\x00\x00\x00\x00,if\x00"  # address (padded) and type tags
+STATS_MSG = b"/livedance/stats"
+ON_TIME_S = 0.1  # a frame within this of the show's offset after a fault is on time
+FAULT_BEFORE_S, FAULT_AFTER_S = 0.5, 3.0  # a fault's window: start - 0.5 s .. audio back + 3 s
 
 
-def is_frame(datagram: bytes) -> bool:
-    """A /livedance/frame bundle (the first message of a frame's first datagram)."""
-    return b"/livedance/frame" in datagram[:64]
+class FrameLog:
+    """Keeps (arrival, frame index) of every ``/livedance/frame`` compactly (an hour of whole
+    datagrams would be 130 MB), and every ``/livedance/stats`` datagram (one a second)."""
+
+    def __init__(self) -> None:
+        self.arrival = array("d")
+        self.index = array("q")
+        self.stats: list[tuple[float, bytes]] = []
+
+    def __call__(self, data: bytes) -> bool:  # UdpCollector's keep: note, keep nothing
+        now = time.monotonic()
+        at = data.find(FRAME_MSG, 0, 64)
+        if at >= 0:
+            k, _ = struct.unpack_from(">if", data, at + len(FRAME_MSG))
+            self.arrival.append(now)
+            self.index.append(k)
+        elif STATS_MSG in data:
+            self.stats.append((now, data))
+        return False
+
+
+def stats_values(data: bytes) -> list:
+    from pythonosc.osc_packet import OscPacket
+
+    for m in OscPacket(data).messages:
+        if m.message.address == "/livedance/stats":
+            return list(m.message.params)
+    return []
 
 
 def rss_mb(pid: int) -> float:
@@ -57,25 +109,55 @@ def pactl(mic: VirtualMic, *args: str) -> str:
                           timeout=10).stdout  # fmt: skip
 
 
+def inject(name: str, proc: subprocess.Popen, mic: VirtualMic, songs, tmp: Path, left: float):
+    """Run one fault; returns the monotonic time the audio was back."""
+    if name.startswith("stop"):
+        proc.send_signal(signal.SIGSTOP)
+        time.sleep(float(name[4:]))
+        proc.send_signal(signal.SIGCONT)
+    elif name == "suspend":
+        pactl(mic, "suspend-sink", "virt", "1")
+        time.sleep(3)
+        pactl(mic, "suspend-sink", "virt", "0")
+    else:  # unload: the device disappears, comes back 3 s later, and the music goes on
+        write_playlist(songs, tmp / "rest.wav", left + 60)  # before: the fault lasts 3 s
+        mods = pactl(mic, "list", "short", "modules")
+        mod = next(ln.split()[0] for ln in mods.splitlines() if "module-null-sink" in ln)
+        pactl(mic, "unload-module", mod)
+        time.sleep(3)
+        pactl(mic, "load-module", "module-null-sink", "sink_name=virt")
+        pactl(mic, "set-default-source", "virt.monitor")
+        mic.play([tmp / "rest.wav"])
+        for _ in range(100):  # the audio is back once paplay's stream plays into the sink
+            if pactl(mic, "list", "short", "sink-inputs").strip():
+                break
+            time.sleep(0.02)
+    return time.monotonic()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=60.0, help="length of the run (60)")
     ap.add_argument("--model", default=None, help="checkpoint (default: the shipped model)")
+    ap.add_argument("--raw", type=Path, default=None,
+                    help="also save the raw series (arrivals, indices, RSS, faults) as .npz")  # fmt: skip
     args = ap.parse_args()
     if missing_tools():
         sys.exit(f"PulseAudio tools missing: {', '.join(missing_tools())}")
     seconds = args.minutes * 60
     songs = sorted(DATA.glob("DANCE_*/audio.mp3"))
     load_start = os.getloadavg()
-    rx = UdpCollector(keep=is_frame)  # an hour of every datagram would not fit in memory
+    log = FrameLog()
+    rx = UdpCollector(keep=log)
     faults: list[tuple[str, float, float]] = []  # (name, start, audio back), monotonic
-    rss: list[tuple[float, float]] = []
+    rss: list[tuple[float, float]] = []  # (monotonic, MB)
     with tempfile.TemporaryDirectory() as tmp, VirtualMic() as mic, Xvfb() as display:
-        playlist = write_playlist(songs, Path(tmp) / "soak.wav", seconds + 60)
+        tmp = Path(tmp)
+        playlist = write_playlist(songs, tmp / "soak.wav", seconds + 60)
         mic.play([playlist])
         time.sleep(0.5)
         env = dict(mic.env, DISPLAY=display)
-        summary = Path(tmp) / "summary.json"
+        summary = tmp / "summary.json"
         cmd = [sys.executable, "-m", "livedance", "live", "--input", "pulse", "--quiet",
                "--duration", str(seconds), "--osc", f"127.0.0.1:{rx.port}",
                "--osc", f"127.0.0.1:{free_udp_port()}", "--summary", str(summary)]  # fmt: skip
@@ -86,35 +168,21 @@ def main() -> None:
         t0 = time.monotonic()
         schedule = [(seconds * i / 6, name) for i, name in
                     enumerate(("stop2", "stop8", "suspend", "unload"), start=1)]  # fmt: skip
+        next_rss = 0.0
         try:
             while proc.poll() is None:
                 now = time.monotonic() - t0
                 if schedule and now >= schedule[0][0]:
                     _, name = schedule.pop(0)
                     start = time.monotonic()
-                    if name.startswith("stop"):
-                        proc.send_signal(signal.SIGSTOP)
-                        time.sleep(float(name[4:]))
-                        proc.send_signal(signal.SIGCONT)
-                    elif name == "suspend":
-                        pactl(mic, "suspend-sink", "virt", "1")
-                        time.sleep(3)
-                        pactl(mic, "suspend-sink", "virt", "0")
-                    else:
-                        mods = pactl(mic, "list", "short", "modules")
-                        mod = next(ln.split()[0] for ln in mods.splitlines()
-                                   if "module-null-sink" in ln)  # fmt: skip
-                        pactl(mic, "unload-module", mod)
-                        time.sleep(3)
-                        pactl(mic, "load-module", "module-null-sink", "sink_name=virt")
-                        pactl(mic, "set-default-source", "virt.monitor")
-                        left = seconds - (time.monotonic() - t0) + 60
-                        write_playlist(songs, Path(tmp) / "rest.wav", left)
-                        mic.play([Path(tmp) / "rest.wav"])
-                    faults.append((name, start, time.monotonic()))
-                if int(now) % 10 == 0:
-                    rss.append((now, rss_mb(proc.pid)))
-                time.sleep(0.5)
+                    back = inject(name, proc, mic, songs, tmp, seconds - now)
+                    faults.append((name, start, back))
+                    print(f"soak: {name} at {start - t0:.1f} s, audio back at {back - t0:.1f} s",
+                          file=sys.stderr, flush=True)  # fmt: skip
+                if now >= next_rss:
+                    next_rss += 10.0
+                    rss.append((time.monotonic(), rss_mb(proc.pid)))
+                time.sleep(0.2)
             out, err = proc.communicate()
         finally:
             if proc.poll() is None:
@@ -123,48 +191,127 @@ def main() -> None:
         if proc.returncode != 0:
             sys.exit(f"livedance live ended with {proc.returncode}:\n{err[-3000:]}")
         s = json.loads(summary.read_text())
-    report(args, s, rx.frames(), faults, rss, t0, load_start, os.getloadavg())
+    arrival = np.frombuffer(log.arrival, np.float64).copy()
+    index = np.frombuffer(log.index, np.int64).copy()
+    if args.raw:
+        np.savez(args.raw, arrival=arrival - t0, index=index,
+                 rss=np.array(rss) - [t0, 0], faults_t=np.array([(a - t0, b - t0) for _, a, b in faults]),
+                 faults_name=np.array([n for n, _, _ in faults]))  # fmt: skip
+    stats = [(t - t0, stats_values(d)) for t, d in log.stats]
+    report(
+        args,
+        s,
+        arrival - t0,
+        index,
+        [(n, a - t0, b - t0) for n, a, b in faults],
+        [(t - t0, m) for t, m in rss],
+        stats,
+        load_start,
+        os.getloadavg(),
+    )
 
 
-def report(args, s, frames, faults, rss, t0, load_start, load_end) -> None:
-    arr = np.array([(t - t0, k, a) for t, k, a in frames])
-    arrival, index, audio = arr[:, 0], arr[:, 1].astype(int), arr[:, 2]
-    delay = arrival - audio
-    base = np.percentile(delay, 1)
-    rel = delay - base
-    fault_windows = [(f0 - t0 - 0.5, back - t0 + 3.0) for _, f0, back in faults]
+def recovery(arrival, index, offset, fault, windows) -> tuple[float, float, float]:
+    """(seconds from the audio's return to the show back on time, the shift of the offset it
+    keeps, seconds from the fault's start to the first frame after it) for one fault."""
+    _, start, back = fault
 
     def in_fault(t: np.ndarray) -> np.ndarray:
-        return np.any([(t >= a) & (t <= b) for a, b in fault_windows], axis=0)
+        return np.any([(t >= a) & (t <= b) for a, b in windows], axis=0)
 
-    # frames never received whose audio time lies outside every fault window
-    seen = np.zeros(index.max() + 1, bool)
-    seen[index] = True
-    missing = np.flatnonzero(~seen)
-    missing_t = missing / FPS + base
-    missing_outside = int((~in_fault(missing_t)).sum()) if len(missing) else 0
+    gap = arrival[arrival >= start]
+    silent = (gap[0] - start) if len(gap) else float("nan")
+    before = (arrival > start - 30.5) & (arrival < start - FAULT_BEFORE_S) & ~in_fault(arrival)
+    later = (arrival > back + 5) & (arrival < back + 35)
+    for a, _ in windows:  # leave out the next fault
+        if a > back:
+            later &= arrival < a
+    if not later.any():
+        return float("nan"), float("nan"), silent
+    ref = np.median(offset[later])  # the offset the show keeps after the fault
+    shift = ref - np.median(offset[before]) if before.any() else float("nan")
+    on_time = np.abs(offset - ref) < ON_TIME_S
+    for i in np.flatnonzero(arrival >= back):
+        j = np.searchsorted(arrival, arrival[i] + 1.0)
+        run = slice(i, j)
+        if j - i >= 24 and on_time[run].all() and (np.diff(index[run]) == 1).all():
+            return float(arrival[i] - back), shift, silent
+    return float("nan"), shift, silent
+
+
+def report(args, s, arrival, index, faults, rss, stats, load_start, load_end) -> None:
+    """The table. Times are seconds on the monotonic clock from the start of ``live``."""
+    offset = arrival - index / FPS  # latency + a constant that only a fault moves
+    windows = [(a - FAULT_BEFORE_S, b + FAULT_AFTER_S) for _, a, b in faults]
+    recoveries = [recovery(arrival, index, offset, f, windows) for f in faults]
+    # a fault's window lasts until the show is back (+1 s), when that is later than back + 3 s
+    windows = [(a, max(b, f[2] + r[0] + 1.0) if np.isfinite(r[0]) else b)
+               for (a, b), f, r in zip(windows, faults, recoveries)]  # fmt: skip
+
+    def in_fault(t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, float)
+        return np.any([(t >= a) & (t <= b) for a, b in windows], axis=0) if windows else t < -1
+
+    t_first = arrival[0]
+    minutes = int((arrival[-1] - t_first) // 60)
+    # the floor of the offset in each clean minute: the minute's most punctual frame
+    lateness = np.full(len(arrival), np.nan)
+    floors = []  # (minute, floor)
+    for m in range(minutes + 1):
+        sel = (arrival >= t_first + m * 60) & (arrival < t_first + (m + 1) * 60)
+        sel &= ~in_fault(arrival)
+        if sel.sum() > 100:
+            floor = offset[sel].min()
+            lateness[sel] = offset[sel] - floor
+            floors.append((m, floor))
+    # residual drift of the floor between faults (ms per 10 minutes), minute 1 on
+    seg_edges = [0.0] + [b for _, _, b in faults] + [np.inf]
+    drifts = []
+    for lo, hi in zip(seg_edges[:-1], seg_edges[1:]):
+        pts = [
+            (m, f)
+            for m, f in floors
+            if m >= 1 and lo < t_first + m * 60 and t_first + (m + 1) * 60 < hi
+        ]
+        if len(pts) >= 3:
+            mm, ff = np.array(pts).T
+            drifts.append(np.polyfit(mm, ff, 1)[0] * 10 * 1e3)
+    # skipped frames the receiver saw (index jumps), inside and outside the fault windows
+    jump = np.diff(index) - 1
+    at = arrival[1:]
+    skipped_out = int(jump[(jump > 0) & ~in_fault(at)].sum())
+    skipped_in = int(jump[(jump > 0) & in_fault(at)].sum())
+    backwards = int((jump < -1).sum())
     st = s["stats"]
     rss_arr = np.array(rss)
+    half = rss_arr[:, 0].max() / 2
     after_1min = rss_arr[rss_arr[:, 0] >= 60, 1]
     growth = float(after_1min[-1] - after_1min[0]) if len(after_1min) > 1 else float("nan")
+    second_half = rss_arr[rss_arr[:, 0] >= half, 1]
+    growth_half = float(second_half[-1] - second_half[0]) if len(second_half) > 1 else float("nan")
     rows = [
-        ("minutes of audio", f"{st['audio_time'] / 60:.1f}", ""),
+        ("minutes of audio (live's audio time)", f"{st['audio_time'] / 60:.1f}", ""),
         ("input overflows", str(st["overflows"]), "0"),
-        ("frames missing outside the faults", str(missing_outside), "0"),
-        ("frames skipped (all, the faults included)", str(st["skipped"]), ""),
+        ("frames skipped outside the fault windows (receiver)", str(skipped_out), "0"),
+        ("frames skipped in the fault windows (receiver / live, all)",
+         f"{skipped_in} / {st['skipped']}", ""),
         ("stalls / gaps / device losses seen", f"{st['stalls']}/{st['gaps']}/{st['outages']}",
          "2/1+/1"),
         ("OSC send errors per target", ", ".join(f"{n}" for _, n in st["target_errors"]),
          "0, >0"),
         ("RSS growth after the first minute (MB)", f"{growth:.1f}", "< 5"),
+        (f"RSS growth over the second half, {half / 60:.0f} min on (MB)", f"{growth_half:.1f}", ""),
     ]  # fmt: skip
-    minutes = int(arrival.max() // 60)
+    if backwards:
+        rows.append(("index went backwards (times)", str(backwards), "0"))
     rates = []
     for m in range(minutes):
-        sel = (arrival >= m * 60) & (arrival < (m + 1) * 60)
-        fault = any(a < (m + 1) * 60 and b > m * 60 for a, b in fault_windows)
-        rates.append((m, sel.sum() / 60.0, fault))
+        lo, hi = t_first + m * 60, t_first + (m + 1) * 60
+        n = int(((arrival >= lo) & (arrival < hi)).sum())
+        fault = any(a < hi and b > lo for a, b in windows)
+        rates.append((m, n / 60.0, fault))
     clean = [r for _, r, f in rates if not f]
+    every = [r for _, r, _ in rates]
     rows.append(
         (
             "frames/s per minute without a fault: min, max",
@@ -172,37 +319,49 @@ def report(args, s, frames, faults, rss, t0, load_start, load_end) -> None:
             "24.75..25.25",
         )
     )
-    for m0 in range(0, minutes, 10):
-        sel = (arrival >= m0 * 60) & (arrival < (m0 + 10) * 60) & ~in_fault(arrival)
-        if sel.any():
-            rows.append(
-                (
-                    f"arrival delay p99, minutes {m0}-{m0 + 10} (ms, relative)",
-                    f"{np.percentile(rel[sel], 99) * 1e3:.1f}",
-                    "",
-                )
-            )
-    for name, _, back in faults:
-        after = (arrival > back - t0) & (rel < 0.1)
-        first = arrival[after].min() - (back - t0) if after.any() else float("nan")
+    rows.append(("frames/s per minute, fault minutes included: min, max",
+                 f"{min(every):.2f}, {max(every):.2f}" if every else "n/a", ""))  # fmt: skip
+    for m0 in range(0, max(minutes, 1), 10):
+        sel = (arrival >= t_first + m0 * 60) & (arrival < t_first + (m0 + 10) * 60)
+        sel &= ~np.isnan(lateness)
+        if sel.sum() > 100:
+            p50, p99 = np.percentile(lateness[sel], [50, 99]) * 1e3
+            rows.append((f"lateness p50 / p99, minutes {m0}-{min(m0 + 10, minutes)} (ms)",
+                         f"{p50:.1f} / {p99:.1f}", ""))  # fmt: skip
+    if drifts:
+        rows.append(("drift of the offset floor between faults (ms per 10 min)",
+                     ", ".join(f"{d:+.1f}" for d in drifts), ""))  # fmt: skip
+    for (name, start, back), (back_s, shift, silent) in zip(faults, recoveries):
         rows.append(
-            (f"after {name}: on time again (s after the audio returned)", f"{first:.2f}", "<= 1")
+            (f"after {name}: back on time (s after the audio returned)", f"{back_s:.2f}", "<= 1")
         )
+        rows.append((f"after {name}: audio-time shift (s), fault {back - start:.1f} s, "
+                     f"first frame {silent:.2f} s after its start", f"{shift:+.2f}", ""))  # fmt: skip
+    for m in range(10, minutes + 1, 10):  # the live's own latency, cumulative
+        upto = [v for t, v in stats if t <= t_first + m * 60 and v]
+        if upto:
+            rows.append((f"live latency p50 / p99 ADC->send, cumulative to minute {m} (ms)",
+                         f"{upto[-1][7]:.1f} / {upto[-1][8]:.1f}", ""))  # fmt: skip
+    rows.append(("live latency p99 / max of the whole run (ms, summary)",
+                 f"{st['latency_p99_ms']:.1f} / {st['latency_max_ms']:.0f}", ""))  # fmt: skip
     rows.append(
-        ("latency p99 of the whole run (ms, the live summary)", f"{st['latency_p99_ms']:.1f}", "")
+        ("frames sent late after stalls (live, not in its percentiles)", str(st["late_sent"]), "")
     )
     rows.append(("load average at start / end", f"{load_start[0]:.2f} / {load_end[0]:.2f}", ""))
     print(
         f"soak: {args.minutes:g} minutes of livedance live with the window on Xvfb, "
-        f"{os.cpu_count()} CPUs, model {s['model']}"
+        f"{os.cpu_count()} CPUs, model {s['model']}, window {s['window_fps']:.0f} fps"
     )
     w = max(len(r[0]) for r in rows)
-    print(f"{'measure':<{w}}  {'value':>14}  {'target':>12}")
-    print(f"{'-' * w}  {'-' * 14}  {'-' * 12}")
+    print(f"{'measure':<{w}}  {'value':>16}  {'target':>12}")
+    print(f"{'-' * w}  {'-' * 16}  {'-' * 12}")
     for name, value, target in rows:
-        print(f"{name:<{w}}  {value:>14}  {target:>12}")
+        print(f"{name:<{w}}  {value:>16}  {target:>12}")
     print("frames per second in each minute (* = a fault in that minute): "
           + " ".join(f"{r:.2f}{'*' if f else ''}" for _, r, f in rates))  # fmt: skip
+    print("RSS (MB) at minutes 1, 10, 20 ...: " + " ".join(
+        f"{m}:{rss_arr[np.argmin(np.abs(rss_arr[:, 0] - m * 60)), 1]:.1f}"
+        for m in [1, *range(10, int(rss_arr[:, 0].max() // 60) + 1, 10)]))  # fmt: skip
 
 
 if __name__ == "__main__":
