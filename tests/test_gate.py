@@ -13,6 +13,7 @@ from livedance.cli.options import DEFAULT_GATE_DB
 from livedance.model import DEFAULT_MODEL
 from livedance.run.gate import CLOSE_EASE_S, CLOSE_HOLD_S, OPEN_EASE_S, Gate, smoothstep
 from livedance.run.gate import DEFAULT_GATE_DB as GATE_DB
+from livedance.run.hooks import PoseChain
 
 FPS = 25.0
 # the shipped model (the deterministic one while a newer default is not trained yet)
@@ -82,16 +83,42 @@ def test_rest_in_silence_with_the_shipped_model(song):
     b, _ = load_audio(song, start=48, duration=5)
     audio = np.concatenate([a, np.zeros((4 * rate, a.shape[1]), np.float32), b])
     dancer = load_dancer(MODEL)
-    hooks = build_hooks(SessionOptions(gate_db=GATE_DB), dancer, [])
+    chain = PoseChain(dancer, build_hooks(SessionOptions(gate_db=GATE_DB), dancer, []))
     ex = FeatureExtractor(dancer.feature_config, input_rate=rate)
     feats = np.concatenate([ex.push(audio[i : i + 4096]) for i in range(0, len(audio), 4096)])
     world = []
     for k, f in enumerate(feats):
-        joints, root = dancer.step(f)
-        for hook in hooks:
-            joints, root = hook(k, f, joints, root)
+        joints, root, _ = chain(k, f)
         world.append(joints + root)
     _check_rest_and_return(np.array(world), silence_at=8.0, music_at=12.0)
+    # at rest the model pauses: from the gate's full rest (closed 0.5 s after the silence began,
+    # then 1 s of easing) until the music returns, about 2.5 s of the 4
+    assert 2.2 * FPS <= chain.idle_frames <= 2.6 * FPS, chain.idle_frames
+
+
+def test_the_model_at_rest_keeps_its_state_in_the_music():
+    """The silence does not enter the model: the first frames after it step the model exactly as
+    if the silence had been cut out of the song."""
+
+    class Recorder:
+        def __init__(self):
+            self.seen = []
+
+        def step(self, f):
+            self.seen.append(float(f[0]))
+            return np.zeros((2, 3), np.float32), np.zeros(3, np.float32)
+
+    level = 0  # feature 0 is log_rms here: -20 dBFS loud, -100 dBFS silent
+    loud, quiet = np.array([-1.0], np.float32), np.array([-5.0], np.float32)
+    rec = Recorder()
+    chain = PoseChain(rec, [Gate(FPS, level_index=level, threshold_db=-50)])
+    frames = [loud] * 10 + [quiet] * 100 + [loud * 0.5] * 5
+    for k, f in enumerate(frames):
+        chain(k, f)
+    rests = math.ceil(CLOSE_HOLD_S * FPS) + math.ceil(CLOSE_EASE_S * FPS)
+    assert chain.idle_frames == 100 - rests + 1
+    assert rec.seen[-5:] == [-0.5] * 5  # every frame of the returning music reached the model
+    assert len(rec.seen) == len(frames) - chain.idle_frames
 
 
 def test_gate_off_keeps_dancing_in_silence(song):
@@ -104,14 +131,13 @@ def test_gate_off_keeps_dancing_in_silence(song):
     a, rate = load_audio(song, start=40, duration=3)
     audio = np.concatenate([a, np.zeros((4 * rate, a.shape[1]), np.float32)])
     dancer = load_dancer(MODEL)
-    hooks = build_hooks(SessionOptions(gate_db=None), dancer, [])
+    chain = PoseChain(dancer, build_hooks(SessionOptions(gate_db=None), dancer, []))
     feats = FeatureExtractor(dancer.feature_config, input_rate=rate).push(audio)
     world = []
     for k, f in enumerate(feats):
-        joints, root = dancer.step(f)
-        for hook in hooks:
-            joints, root = hook(k, f, joints, root)
+        joints, root, _ = chain(k, f)
         world.append(joints + root)
+    assert chain.idle_frames == 0
     mean, _ = _speeds(np.array(world))
     assert mean[-25:].mean() > 0.2  # without the gate the model dances on in silence
 

@@ -9,8 +9,11 @@ usually sits between -30 and -10 dBFS, a quiet room through a microphone below -
   default ``DEFAULT_GATE_DB``), and **closes** when the level has stayed below the threshold
   minus ``HYSTERESIS_DB`` for ``CLOSE_HOLD_S`` (a pause between two phrases does not stop the
   dance).
-- The model keeps running all the time (its state stays in the music); only what leaves it is
-  eased. Closing takes ``CLOSE_EASE_S`` (1 s): the pose goes from the dance to the pose the
+- The model runs while the gate closes and opens; only what leaves it is eased. At rest
+  (closed, fully eased) it pauses (``model_idle``): the silence never enters its state or its slow
+  music context, so when the music returns it dances on from where the music left it, at its
+  dancing speed at once (a model that listened to seconds of silence would first have to hear its
+  way back into the song). Closing takes ``CLOSE_EASE_S`` (1 s): the pose goes from the dance to the pose the
   dancer had when the gate closed, with a smoothstep, and the travel on the floor slows to a
   stop. At rest the held pose sways: the body above the feet shifts ``SWAY_M`` sideways at
   ``SWAY_HZ`` (feet still, mean joint speed about 0.02 m/s). Opening takes ``OPEN_EASE_S``
@@ -95,6 +98,15 @@ class Gate:
         """The status line's part: the input level and the gate's state."""
         state = "open" if self.open else ("rest" if self.weight <= 0 else "closing")
         return f"level {max(self.level_db, -99.0):5.1f} dB (gate {self.threshold_db:g}: {state})"
+
+    def model_idle(self, feat: np.ndarray) -> bool:
+        """Whether the model may skip this frame: the gate is at rest and the frame is quiet (the
+        first loud frame already steps the model, before the gate has opened)."""
+        return (
+            not self.open
+            and self.weight <= 0.0
+            and (level_db(feat[self.level_index]) <= self.threshold_db)
+        )
 
     def _update_state(self, db: float) -> None:
         if db > self.threshold_db:

@@ -10,6 +10,7 @@ list from the session's options. Hooks may have a ``status() -> str`` shown in t
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -101,6 +102,34 @@ class AudioOut:
         for sink in self.sinks:
             sink.audio = values
         return joints, root
+
+
+class PoseChain:
+    """One frame from features to the pose that leaves the session: ``Dancer.step``, then the
+    hooks in order. While a hook with ``model_idle(feat)`` says so (the gate at rest), the model
+    does not step and the hooks get its last pose again. ``__call__(k, feat) -> (joints, root,
+    seconds the model step took)``."""
+
+    def __init__(self, dancer, hooks: Sequence) -> None:
+        self.dancer = dancer
+        self.hooks = list(hooks)
+        self._idlers = [h for h in self.hooks if hasattr(h, "model_idle")]
+        self._model_out: tuple | None = None
+        self.idle_frames = 0  # frames the model rested
+
+    def __call__(self, k: int, feat: np.ndarray):
+        step = 0.0
+        if self._model_out is not None and any(h.model_idle(feat) for h in self._idlers):
+            joints, root = self._model_out
+            self.idle_frames += 1
+        else:
+            t0 = time.perf_counter()
+            joints, root = self.dancer.step(feat)
+            step = time.perf_counter() - t0
+            self._model_out = (joints, root)
+        for hook in self.hooks:
+            joints, root = hook(k, feat, joints, root)
+        return joints, root, step
 
 
 def build_hooks(opts, dancer, sinks: Sequence) -> list:

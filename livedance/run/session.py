@@ -59,7 +59,7 @@ from typing import Protocol
 import numpy as np
 
 from livedance.errors import DeviceError
-from livedance.run.hooks import build_hooks
+from livedance.run.hooks import PoseChain, build_hooks
 from livedance.run.stats import Histogram, LiveStats, rss_mb
 from livedance.sinks.osc import DEFAULT_PORT, OscSender, OscTarget, open_socket
 
@@ -234,6 +234,7 @@ class Session:
         self.error: BaseException | None = None
         self._want_realtime = realtime
         self.hooks = list(hooks)  # per-pose hooks (run.hooks): gate, grounding, smoothing, audio
+        self._chain = PoseChain(dancer, self.hooks)
         self.gain = float(gain)  # input gain (linear), before the features
         self.realtime = False  # whether the worker got real-time scheduling
         self.done = False  # the duration was reached
@@ -439,11 +440,8 @@ class Session:
                 return
             self.skipped += 1
         else:
-            t0 = time.perf_counter()
-            joints, root = self.dancer.step(feat)
-            step = time.perf_counter() - t0
-            for hook in self.hooks:  # run.hooks: gate, grounding, smoothing, /livedance/audio
-                joints, root = hook(k, feat, joints, root)
+            # the model step, then run.hooks: gate, grounding, smoothing, /livedance/audio
+            joints, root, step = self._chain(k, feat)
             self._last_pose = (joints, root)
             for sink in self.sinks:
                 sink.send_frame(k, audio_time, joints, root, beat)
@@ -452,9 +450,10 @@ class Session:
                 self.renderer.push(joints, root)
             self.frames += 1
             self.last_frame = k
-            self.steps.add(step)
-            self._tick_step += step
-            self._tick_n += 1
+            if step > 0.0:  # 0: the model rested (the gate at rest), not a step
+                self.steps.add(step)
+                self._tick_step += step
+                self._tick_n += 1
             if sent - due > getattr(self.pacing, "max_lag", math.inf):
                 self.late_sent += 1  # the tail of a stall: counted apart, not in the percentiles
             elif audio_time >= self.warmup:
