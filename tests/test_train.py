@@ -13,6 +13,7 @@ import torch
 
 from livedance.cli.main import main
 from livedance.data import Sequence
+from livedance.errors import ConfigError
 from livedance.model.checkpoint import Normalisation, load_checkpoint
 from livedance.model.network import ModelConfig
 from livedance.skeleton import COCO18, DWM23
@@ -78,6 +79,37 @@ def test_teacher_pattern_alternates_truth_and_own_output() -> None:
     assert teacher_pattern(7, cfg, auto=True).tolist() == [1, 1, 0, 0, 0, 1, 1]
     assert teacher_pattern(4, cfg, auto=True, phase=1).tolist() == [1, 0, 0, 0]
     assert teacher_pattern(4, cfg, auto=False).tolist() == [1, 1, 1, 1]
+
+
+def test_rollout_schedule_grows_free_frames_and_chunks_after_the_warm_up() -> None:
+    cfg = TrainConfig(
+        chunk=50, chunk_end=75, free_frames=10, free_frames_end=40, grow_epochs=10, warmup_epochs=3
+    )
+    assert cfg.schedule(1) == cfg.schedule(3) == (50, 10)  # teacher forcing: the start values
+    assert cfg.schedule(8) == (62, 25)  # halfway
+    assert cfg.schedule(13) == cfg.schedule(100) == (75, 40)
+    assert teacher_pattern(8, cfg, auto=True, free=3).tolist() == [1] * 5 + [0] * 3
+    assert TrainConfig(chunk=50, free_frames=10).schedule(99) == (50, 10)  # no schedule
+    with pytest.raises(ConfigError, match="chunk_end"):
+        TrainConfig(chunk=50, chunk_end=40)
+
+
+def test_training_follows_the_rollout_schedule(monkeypatch) -> None:
+    import livedance.train.loop as loop
+
+    lengths, real = [], loop.sample_chunks
+
+    def recording(data, n, length, *args, **kw):  # the real sampler, lengths noted
+        lengths.append(length)
+        return real(data, n, length, *args, **kw)
+
+    monkeypatch.setattr(loop, "sample_chunks", recording)
+    seqs = dwm_sequences()
+    cfg = tiny_train(epochs=3, warmup_epochs=1, chunk_end=16, free_frames_end=6, grow_epochs=2)
+    mc = ModelConfig(n_features=28, pose_dim=73, **TINY)
+    res = train_model(seqs[:2], seqs[2:], mc, cfg, DWM23, progress=False)
+    assert res.epochs_run == 3 and all(math.isfinite(v) for v in res.history["train"])
+    assert sorted(set(lengths)) == [12, 14, 16]  # epochs 1 (warm-up), 2 (halfway), 3 (grown)
 
 
 def test_bone_loss_sees_stretched_bones_and_ignores_undetected_joints() -> None:

@@ -45,6 +45,9 @@ class TrainConfig:
     lr: float = 0.001  # Adam learning rate (paper)
     teacher_frames: int = 5  # auto-conditioning: ground-truth frames fed back in a row ...
     free_frames: int = 10  # ... then this many frames of the model's own output
+    free_frames_end: int = 0  # rollout schedule: free frames grow to this (0: no growth) ...
+    chunk_end: int = 0  # ... and the chunk to this many frames (0: ``chunk`` throughout) ...
+    grow_epochs: int = 0  # ... linearly over this many epochs after the warm-up
     warmup_epochs: int = 2  # epochs of pure teacher forcing before auto-conditioning starts
     noise: float = 0.05  # std of Gaussian noise on the fed-back pose (normalised units)
     velocity_weight: float = 1.0  # weight of the frame-difference (velocity) MSEM term
@@ -68,7 +71,14 @@ class TrainConfig:
         for name in positive:
             if getattr(self, name) < 1:
                 raise ConfigError(f"train.{name} must be at least 1, not {getattr(self, name)}")
-        for name in ("chunks_per_epoch", "free_frames", "warmup_epochs"):
+        for name in (
+            "chunks_per_epoch",
+            "free_frames",
+            "warmup_epochs",
+            "free_frames_end",
+            "chunk_end",
+            "grow_epochs",
+        ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"train.{name} must not be negative")
         for name in ("lr", "grad_clip"):
@@ -93,6 +103,21 @@ class TrainConfig:
             raise ConfigError(
                 "train.val_fraction and train.test_fraction must be in [0, 1) and sum below 1"
             )
+
+        if self.chunk_end and self.chunk_end < self.chunk:
+            raise ConfigError(
+                f"train.chunk_end ({self.chunk_end}) is below train.chunk ({self.chunk})"
+            )
+
+    def schedule(self, epoch: int) -> tuple[int, int]:
+        """(chunk, free_frames) of ``epoch`` (1-based): the rollout schedule grows both linearly
+        from their start values over ``grow_epochs`` epochs after the warm-up."""
+        if not self.grow_epochs:
+            return self.chunk, self.free_frames
+        x = min(max(epoch - self.warmup_epochs, 0) / self.grow_epochs, 1.0)
+        chunk = self.chunk + round(x * (max(self.chunk_end, self.chunk) - self.chunk))
+        free_end = self.free_frames_end or self.free_frames
+        return chunk, self.free_frames + round(x * (free_end - self.free_frames))
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -4,7 +4,9 @@ The model is trained on unrolled chunks of ``chunk`` frames with its decoder sta
 through the chunk. Auto-conditioning (Li et al., acLSTM): after ``warmup_epochs`` of teacher
 forcing, the fed-back pose alternates between ``teacher_frames`` frames of ground truth and
 ``free_frames`` frames of the model's own output (at a random phase per batch), with Gaussian
-noise on every fed-back pose. The loss is MSEM (masked MSE) of the pose channels, plus
+noise on every fed-back pose; a rollout schedule (``free_frames_end``, ``chunk_end``,
+``grow_epochs``) lengthens the free-running stretches and the chunks epoch by epoch, as Dance
+Revolution's curriculum does. The loss is MSEM (masked MSE) of the pose channels, plus
 ``velocity_weight`` x the MSEM of their frame-to-frame differences, plus ``speed_weight`` x the
 relative error of each channel's mean speed over the chunk (direction-free: a frozen mean pose
 cannot hide in it), plus ``bone_weight`` x the relative bone-length error (``BoneLoss``).
@@ -194,11 +196,15 @@ def fixed_chunks(
     return torch.stack(f), torch.stack(p), torch.stack(m)
 
 
-def teacher_pattern(length: int, cfg: TrainConfig, auto: bool, phase: int = 0) -> torch.Tensor:
-    """(length,) bool: True where the fed-back pose is the ground truth."""
-    if not auto or cfg.free_frames == 0:
+def teacher_pattern(
+    length: int, cfg: TrainConfig, auto: bool, phase: int = 0, free: int | None = None
+) -> torch.Tensor:
+    """(length,) bool: True where the fed-back pose is the ground truth; ``free`` frames of the
+    model's own output follow every ``teacher_frames`` of truth (default ``cfg.free_frames``)."""
+    free = cfg.free_frames if free is None else free
+    if not auto or free == 0:
         return torch.ones(length, dtype=torch.bool)
-    period = cfg.teacher_frames + cfg.free_frames
+    period = cfg.teacher_frames + free
     t = (torch.arange(length) + phase) % period
     return t < cfg.teacher_frames
 
@@ -206,7 +212,8 @@ def teacher_pattern(length: int, cfg: TrainConfig, auto: bool, phase: int = 0) -
 def evaluate(
     model: DanceModel, chunks, cfg: TrainConfig, auto: bool, bone_loss: BoneLoss | None = None
 ) -> float:
-    """Mean loss over validation chunks, no noise, the training feedback pattern at phase 0."""
+    """Mean loss over validation chunks, no noise, the training feedback pattern at phase 0 (the
+    rollout schedule's last one, so that every epoch is judged alike)."""
     if chunks is None:
         return float("nan")
     model.eval()
@@ -216,7 +223,7 @@ def evaluate(
         torch.manual_seed(0)  # a sampling model's draws: the same every epoch
         for s in range(0, len(f), cfg.batch_size):
             sl = slice(s, s + cfg.batch_size)
-            teacher = teacher_pattern(f.shape[1], cfg, auto)
+            teacher = teacher_pattern(f.shape[1], cfg, auto, free=cfg.schedule(10**9)[1])
             out, loss = model(
                 f[sl],
                 p[sl],
@@ -259,7 +266,7 @@ def train_model(
             )
     if model_config.genres:
         genre_ids = {g: i for i, g in enumerate(names)}
-    val_len = min(cfg.chunk * 4, max((len(d.poses) for d in va), default=0))
+    val_len = min(cfg.schedule(10**9)[0] * 4, max((len(d.poses) for d in va), default=0))
     val_chunks = fixed_chunks(va, val_len) if val_len >= 2 else None
     model = DanceModel(model_config)
     if model_config.genre_input:  # the fixed music genre estimator, from the train songs only
@@ -290,13 +297,14 @@ def train_model(
     epoch = 0
     for epoch in range(1, cfg.epochs + 1):
         auto = epoch > cfg.warmup_epochs
+        chunk, free = cfg.schedule(epoch)
         losses = []
         for _ in range(steps):
             f, p, m, *g = sample_chunks(
-                tr, cfg.batch_size, cfg.chunk, rng, cfg.genre_balance, genre_ids
+                tr, cfg.batch_size, chunk, rng, cfg.genre_balance, genre_ids
             )
-            phase = int(rng.integers(0, cfg.teacher_frames + cfg.free_frames))
-            teacher = teacher_pattern(cfg.chunk, cfg, auto, phase)
+            phase = int(rng.integers(0, cfg.teacher_frames + free))
+            teacher = teacher_pattern(chunk, cfg, auto, phase, free)
             out, loss = model(
                 f,
                 p,
