@@ -310,3 +310,33 @@ def test_a_sampling_model_with_context_and_genre_head_trains_and_dances(tmp_path
     assert joints.shape == (60, 23, 3) and np.isfinite(joints).all()
     with pytest.raises(Exception, match="genres"):
         train_model(seqs[:1], seqs[2:], mc, tiny_train(), DWM23, progress=False)
+
+
+def test_rhythm_loss_sees_the_metre_of_the_motion() -> None:
+    """A limb swinging every 12 frames against one swinging every 16: the autocorrelation of the
+    joint speed tells them apart; the same swing shifted in phase costs (nearly) nothing."""
+    from livedance.train.loop import RhythmLoss
+
+    J, T = DWM23.n_joints, 96
+    P = J * 3
+    norm = Normalisation(
+        np.zeros(28, np.float32), np.ones(28, np.float32), np.zeros(P, np.float32),
+        np.ones(P, np.float32),
+    )  # fmt: skip
+    loss = RhythmLoss(DWM23, norm, max_lag=40)
+
+    def swing(period: float, phase: float = 0.0) -> torch.Tensor:
+        t = torch.arange(T, dtype=torch.float32)
+        x = torch.zeros(1, T, P)
+        x[0, :, 0] = torch.sin(2 * math.pi * t / period + phase).abs()  # speed peaks per period
+        return x
+
+    mask = torch.ones(1, T, P, dtype=torch.bool)
+    same = loss(swing(24, 1.0), swing(24), mask).item()
+    other = loss(swing(32), swing(24), mask).item()
+    assert same < 0.02 < 0.1 < other, (same, other)
+    out = swing(32).requires_grad_(True)
+    loss(out, swing(24), mask).backward()
+    assert torch.isfinite(out.grad).all() and out.grad.abs().sum() > 0
+    mask[0, 5, 0] = False  # an unknown joint: the chunk does not count
+    assert loss(swing(32), swing(24), mask).item() == 0.0

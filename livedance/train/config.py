@@ -53,6 +53,8 @@ class TrainConfig:
     velocity_weight: float = 1.0  # weight of the frame-difference (velocity) MSEM term
     speed_weight: float = 1.0  # weight of the per-chunk mean-speed term (against freezing)
     bone_weight: float = 0.0  # weight of the relative bone-length error term
+    rhythm_weight: float = 0.0  # weight of the joint-speed autocorrelation term (the metre)
+    rhythm_lag: int = 48  # most frames of lag of that autocorrelation
     genre_balance: float = 0.0  # chunks per genre: 0 by frames, 1 every genre equally often
     genre_weight: float = 0.0  # weight of the auxiliary genre head's cross-entropy
     grad_clip: float = 1.0  # max gradient norm
@@ -67,7 +69,15 @@ class TrainConfig:
     )
 
     def __post_init__(self) -> None:
-        positive = ("epochs", "batch_size", "chunk", "teacher_frames", "patience", "threads")
+        positive = (
+            "epochs",
+            "batch_size",
+            "chunk",
+            "teacher_frames",
+            "patience",
+            "threads",
+            "rhythm_lag",
+        )
         for name in positive:
             if getattr(self, name) < 1:
                 raise ConfigError(f"train.{name} must be at least 1, not {getattr(self, name)}")
@@ -89,6 +99,7 @@ class TrainConfig:
             "velocity_weight",
             "speed_weight",
             "bone_weight",
+            "rhythm_weight",
             "max_minutes",
             "genre_balance",
             "genre_weight",

@@ -9,7 +9,9 @@ noise on every fed-back pose; a rollout schedule (``free_frames_end``, ``chunk_e
 Revolution's curriculum does. The loss is MSEM (masked MSE) of the pose channels, plus
 ``velocity_weight`` x the MSEM of their frame-to-frame differences, plus ``speed_weight`` x the
 relative error of each channel's mean speed over the chunk (direction-free: a frozen mean pose
-cannot hide in it), plus ``bone_weight`` x the relative bone-length error (``BoneLoss``).
+cannot hide in it), plus ``bone_weight`` x the relative bone-length error (``BoneLoss``), plus
+``rhythm_weight`` x the error of how the joint speed repeats over the chunk (``RhythmLoss``: its
+autocorrelation, the metre).
 Adam, validation loss per epoch, early stopping on it (best weights kept), a time cap.
 Statistics for normalisation come from the training split only and go into the checkpoint.
 """
@@ -94,6 +96,45 @@ class BoneLoss:
         missing = (~jm).to(out.dtype) @ self.needs.T  # (B, T, K)
         ref = lt.detach().clamp(min=0.01)
         return masked_mse(self.lengths(out) / ref, lt / ref, missing == 0)
+
+
+class RhythmLoss:
+    """How the dance's pace repeats: the squared error of the autocorrelation of the mean joint
+    speed over each chunk, at lags ``2, 4, ..., max_lag`` frames, generated against true.
+
+    The motion genre classifier (``livedance.eval.genre``) reads the metre from exactly this
+    curve (a waltz's steps repeat every three beats, the other dances' every two or four); the
+    per-channel speed term cannot see it. Works on normalised pose channels (B, T, P); a chunk
+    counts only where every joint is known in every frame. Differentiable end to end.
+    """
+
+    def __init__(self, skeleton: Skeleton, norm: Normalisation, max_lag: int = 48) -> None:
+        self.J, self.D = skeleton.n_joints, skeleton.dim
+        self.std = torch.from_numpy(norm.pose_std[: self.J * self.D].copy())
+        self.max_lag = int(max_lag)
+
+    def speed(self, x: torch.Tensor) -> torch.Tensor:
+        """Mean joint speed per frame step (B, T-1), in skeleton units per frame."""
+        B, T, _ = x.shape
+        j = (x[..., : self.J * self.D] * self.std).reshape(B, T, self.J, self.D)
+        step = j[:, 1:] - j[:, :-1]
+        return ((step * step).sum(-1) + 1e-8).sqrt().mean(-1)
+
+    def autocorrelation(self, s: torch.Tensor) -> torch.Tensor:
+        """(B, N) -> (B, lags): at lags 2, 4, ... below N, of the centred series."""
+        d = s - s.mean(1, keepdim=True)
+        var = (d * d).sum(1) + 1e-6
+        lags = range(2, min(self.max_lag, s.shape[1] - 1) + 1, 2)
+        return torch.stack([(d[:, lag:] * d[:, :-lag]).sum(1) / var for lag in lags], 1)
+
+    def __call__(self, out: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        if out.shape[1] < 6:
+            return out.new_zeros(())
+        known = mask[..., : self.J * self.D].all(-1).all(-1).to(out.dtype)  # (B,)
+        ac_out = self.autocorrelation(self.speed(out))
+        ac_true = self.autocorrelation(self.speed(target)).detach()
+        err = ((ac_out - ac_true) ** 2).mean(1)
+        return (err * known).sum() / known.sum().clamp(min=1.0)
 
 
 def _masked_stats(x: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -210,7 +251,12 @@ def teacher_pattern(
 
 
 def evaluate(
-    model: DanceModel, chunks, cfg: TrainConfig, auto: bool, bone_loss: BoneLoss | None = None
+    model: DanceModel,
+    chunks,
+    cfg: TrainConfig,
+    auto: bool,
+    bone_loss: BoneLoss | None = None,
+    rhythm_loss: RhythmLoss | None = None,
 ) -> float:
     """Mean loss over validation chunks, no noise, the training feedback pattern at phase 0 (the
     rollout schedule's last one, so that every epoch is judged alike)."""
@@ -234,6 +280,8 @@ def evaluate(
             )
             if bone_loss is not None and cfg.bone_weight > 0:
                 loss = loss + cfg.bone_weight * bone_loss(out, p[sl], m[sl])
+            if rhythm_loss is not None and cfg.rhythm_weight > 0:
+                loss = loss + cfg.rhythm_weight * rhythm_loss(out, p[sl], m[sl])
             total += loss.item() * len(f[sl])
             n += len(f[sl])
     model.train()
@@ -281,6 +329,7 @@ def train_model(
                 getattr(model, buf).copy_(torch.from_numpy(value))
     model.train()
     bone_loss = BoneLoss(skeleton, norm)
+    rhythm_loss = RhythmLoss(skeleton, norm, cfg.rhythm_lag)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     n_frames = sum(len(d.poses) for d in tr)
     per_epoch = cfg.chunks_per_epoch or max(cfg.batch_size, n_frames // cfg.chunk)
@@ -318,6 +367,8 @@ def train_model(
             )
             if cfg.bone_weight > 0:
                 loss = loss + cfg.bone_weight * bone_loss(out, p, m)
+            if cfg.rhythm_weight > 0:
+                loss = loss + cfg.rhythm_weight * rhythm_loss(out, p, m)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
@@ -326,7 +377,7 @@ def train_model(
             if bar is not None:
                 bar.update(1)
                 bar.set_description(f"epoch {epoch}/{cfg.epochs} loss {np.mean(losses):.4f}")
-        vloss = evaluate(model, val_chunks, cfg, auto=True, bone_loss=bone_loss)
+        vloss = evaluate(model, val_chunks, cfg, True, bone_loss, rhythm_loss)
         history["train"].append(float(np.mean(losses)))
         history["val"].append(vloss)
         history["seconds"].append(time.perf_counter() - start)
