@@ -52,6 +52,76 @@ def make_checkpoint(path: Path, skeleton: Skeleton = DWM23, arch: str = "lstm-sa
     )
 
 
+def _same(a: object, b: object, where: str = "") -> int:
+    """``a`` (read without torch) is ``b`` (torch.load) with numpy arrays for tensors; returns
+    the number of arrays compared."""
+    if isinstance(b, torch.Tensor):
+        assert isinstance(a, np.ndarray), where
+        assert a.dtype == b.numpy().dtype and a.shape == tuple(b.shape), where
+        np.testing.assert_array_equal(a, b.numpy(), err_msg=where)
+        return 1
+    if isinstance(b, dict):
+        assert isinstance(a, dict) and list(a) == list(b), where
+        return sum(_same(a[k], b[k], f"{where}/{k}") for k in b)
+    if isinstance(b, (list, tuple)):
+        assert type(a) is type(b) and len(a) == len(b), where
+        return sum(_same(x, y, f"{where}[{i}]") for i, (x, y) in enumerate(zip(a, b)))
+    assert type(a) is type(b) and a == b, (where, a, b)
+    return 0
+
+
+@pytest.mark.parametrize("which", ["tiny", "default", "sampling"])
+def test_the_torch_free_reader_reads_what_torch_load_reads(tmp_path: Path, which: str) -> None:
+    from livedance.model import torchzip
+
+    if which == "tiny":
+        path = make_checkpoint(tmp_path / "m.pt")
+        raw = torch.load(path, weights_only=True)  # a bool, an int64 and a 0-d tensor as well
+        raw["extra"] = {
+            "mask": torch.tensor([True, False]),
+            "n": torch.arange(3),
+            "s": torch.tensor(2.5),
+        }
+        raw["extra"]["view"] = torch.arange(12.0).reshape(3, 4).t()  # strided, storage offset 0
+        raw["extra"]["slice"] = torch.arange(10, dtype=torch.float64)[3:7]  # offset 3
+        torch.save(raw, path)
+    else:
+        path = DEFAULT_MODEL if which == "default" else SAMPLING_MODEL
+        if not path.is_file():
+            pytest.skip(f"{path} not present")
+    assert _same(torchzip.load(path), torch.load(path, weights_only=True)) >= 20
+    a = load_checkpoint(path, reader="numpy")
+    b = load_checkpoint(path, reader="torch")
+    assert a.config == b.config and list(a.weights) == list(b.weights)
+    for k, v in b.weights.items():
+        np.testing.assert_array_equal(a.weights[k], v)
+    for k in ("feature_mean", "feature_std", "pose_mean", "pose_std"):
+        np.testing.assert_array_equal(getattr(a.norm, k), getattr(b.norm, k))
+
+
+def test_the_torch_free_reader_refuses_other_objects(tmp_path: Path) -> None:
+    import os
+
+    good = make_checkpoint(tmp_path / "good.pt")
+    raw = torch.load(good, weights_only=True)
+    raw["evil"] = os.getcwd  # a global no checkpoint holds
+    torch.save(raw, tmp_path / "evil.pt")
+    with pytest.raises(CheckpointError, match="not a livedance checkpoint"):
+        load_checkpoint(tmp_path / "evil.pt", reader="numpy")
+    with pytest.raises(CheckpointError, match="not a livedance checkpoint"):
+        load_checkpoint(tmp_path / "evil.pt", reader="torch")
+
+
+def test_the_torch_free_reader_checks_the_weight_shapes(tmp_path: Path) -> None:
+    def wrong_shape(raw: dict) -> None:
+        raw["state_dict"]["head.bias"] = torch.zeros(5)
+
+    bad = _resave(make_checkpoint(tmp_path / "good.pt"), tmp_path / "b.pt", w=wrong_shape)
+    for reader in ("numpy", "torch"):
+        with pytest.raises(CheckpointError, match="weights do not fit"):
+            load_checkpoint(bad, reader=reader)
+
+
 def test_round_trip_keeps_weights_and_metadata(tmp_path: Path) -> None:
     path = make_checkpoint(tmp_path / "m.pt")
     raw = torch.load(path, weights_only=True)

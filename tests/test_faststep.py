@@ -84,3 +84,29 @@ def test_shipped_dancer_fast_and_torch_paths_agree() -> None:
     fast.reset()
     stepped = np.stack([fast.step(f)[0] for f in feats])
     np.testing.assert_array_equal(stepped, a)  # live steps and generate: one code path
+
+
+@pytest.mark.parametrize("arch", FAST_ARCHS)
+@pytest.mark.parametrize(
+    "variant",
+    [
+        {},
+        {"pose_to_decoder": False, "enc_layers": 1, "dec_layers": 2},
+        {"mixtures": 2, "context": 2, "context_means": True, "genre_input": 3, "genres": 4},
+    ],
+)
+def test_weight_shapes_are_the_networks_state_dict(arch: str, variant: dict) -> None:
+    from livedance.model.faststep import weight_shapes
+
+    cfg = ModelConfig(arch=arch, n_features=28, pose_dim=73, hidden=8, lookback=3, **variant)
+    want = {k: tuple(v.shape) for k, v in DanceModel(cfg).state_dict().items()}
+    assert weight_shapes(cfg) == want
+
+
+def test_fast_step_from_arrays_equals_from_the_model() -> None:
+    torch.manual_seed(4)
+    model = DanceModel(ModelConfig(arch="lstm-sa", n_features=28, pose_dim=73, hidden=8)).eval()
+    arrays = {k: v.numpy().copy() for k, v in model.state_dict().items()}  # float32, as read
+    feats = np.random.default_rng(3).normal(size=(50, 28)).astype(np.float32)
+    a, b = FastStep(model), FastStep(model.config, arrays)
+    np.testing.assert_array_equal(a.run(feats, a.init_state()), b.run(feats, b.init_state()))

@@ -63,3 +63,28 @@ def test_the_cli_constants_match_the_packages():
     from livedance.sinks.osc import DEFAULT_PORT
 
     assert CLI_ARCHS == ARCHS and DEFAULT_OSC_PORT == DEFAULT_PORT
+
+
+def test_a_dancer_loads_and_steps_without_torch(tmp_path):
+    """``live`` starts without importing torch: the checkpoint reader, the Dancer and the
+    compiled step are torch-free (the PyTorch model is built only when asked for)."""
+    from helpers import tiny_checkpoint
+
+    tiny = tiny_checkpoint(tmp_path / "tiny.pt")
+    code = (
+        "import sys\n"
+        "import numpy as np\n"
+        "from livedance.model.dancer import load_dancer\n"
+        "from livedance.model import DEFAULT_MODEL, SAMPLING_MODEL\n"
+        f"for path in [{str(tiny)!r}, DEFAULT_MODEL, SAMPLING_MODEL]:\n"
+        "    d = load_dancer(path)\n"
+        "    joints, root = d.step(np.zeros(28, np.float32))\n"
+        "    assert np.isfinite(joints).all() and d.fast is not None\n"
+        "print('torch' in sys.modules)\n"
+        "d.model\n"  # the PyTorch model, on demand
+        "print('torch' in sys.modules)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True,
+                       timeout=120)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["False", "True"], r.stdout

@@ -15,6 +15,11 @@ A checkpoint is a plain dict of tensors and Python values, so it loads with
 - ``training``: data summary, split, settings, epochs, time; ``metrics``: losses and figures;
 - ``rig`` (3D skeletons with a root, optional): the training split's bone lengths, which the
   ``Dancer`` holds every generated bone to (``livedance.rig``).
+
+Two readers give the same arrays (tested): ``torch.load`` (``reader="torch"``, training and
+evaluation) and ``livedance.model.torchzip`` (``reader="numpy"``, what ``load_dancer`` uses), which
+needs no torch, so that ``live`` starts without importing it. A checkpoint read without torch
+builds its ``DanceModel`` only when ``Checkpoint.model`` is asked for.
 """
 
 from __future__ import annotations
@@ -22,20 +27,25 @@ from __future__ import annotations
 import os
 import pickle
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
 from livedance.atomic import atomic_path
 from livedance.errors import CheckpointError, ConfigError, LivedanceError
 from livedance.features import FeatureConfig
 from livedance.model import DEFAULT_MODEL
-from livedance.model.network import DanceModel, ModelConfig
+from livedance.model.config import ModelConfig
 from livedance.model.poses import pose_channel_names
 from livedance.model.rig import Rig
 from livedance.skeleton import Skeleton, get_skeleton
+
+if TYPE_CHECKING:
+    import torch
+
+    from livedance.model.network import DanceModel
 
 FORMAT = "livedance-checkpoint"
 
@@ -53,6 +63,8 @@ class Normalisation:
     pose_std: np.ndarray
 
     def to_dict(self) -> dict[str, torch.Tensor]:
+        import torch
+
         return {k: torch.from_numpy(np.asarray(v, np.float32)) for k, v in self.__dict__.items()}
 
     @classmethod
@@ -62,9 +74,15 @@ class Normalisation:
 
 @dataclass
 class Checkpoint:
-    """A loaded checkpoint: the model (eval mode) and its metadata."""
+    """A loaded checkpoint: the model's configuration and weights, and its metadata.
 
-    model: DanceModel
+    ``weights`` is the state dict as numpy arrays; ``model`` the ``DanceModel`` (eval mode),
+    built from them (importing torch) the first time it is asked for when the file was read
+    without torch.
+    """
+
+    config: ModelConfig
+    weights: dict[str, np.ndarray]
     skeleton: Skeleton
     feature_config: FeatureConfig
     norm: Normalisation
@@ -72,10 +90,48 @@ class Checkpoint:
     metrics: dict
     path: Path | None = None
     rig: Rig | None = None
+    _model: DanceModel | None = field(default=None, repr=False, compare=False)
 
     @property
     def arch(self) -> str:
-        return self.model.config.arch
+        return self.config.arch
+
+    @property
+    def model(self) -> DanceModel:
+        if self._model is None:
+            self._model = _build_model(self.config, self.weights, self.path)
+        return self._model
+
+
+def _build_model(cfg: ModelConfig, weights: dict, path: Path | None) -> DanceModel:
+    """The ``DanceModel`` of ``cfg`` with ``weights`` (tensors or arrays), in eval mode."""
+    import torch
+
+    from livedance.model.network import DanceModel
+
+    model = DanceModel(cfg)
+    state = {k: torch.as_tensor(v) for k, v in weights.items()}
+    try:
+        model.load_state_dict(state)
+    except (RuntimeError, TypeError) as err:
+        first = str(err).strip().splitlines()[0]
+        raise CheckpointError(f"{path}: weights do not fit the model ({first})") from None
+    return model.eval()
+
+
+def _check_weights(cfg: ModelConfig, weights: dict, path: Path) -> None:
+    """Without torch: the weights a recurrent model needs, with their shapes, and no others."""
+    from livedance.model.faststep import weight_shapes
+
+    want = weight_shapes(cfg)
+    missing = [k for k in want if k not in weights]
+    unexpected = [k for k in weights if k not in want]
+    wrong = [k for k in want if k in weights and tuple(np.shape(weights[k])) != want[k]]
+    if missing or unexpected or wrong:
+        what = (f"missing {', '.join(missing[:3])}" if missing else
+                f"unexpected {', '.join(unexpected[:3])}" if unexpected else
+                f"wrong shape of {', '.join(wrong[:3])}")  # fmt: skip
+        raise CheckpointError(f"{path}: weights do not fit the model ({what})")
 
 
 def plain(obj: object) -> object:
@@ -84,6 +140,8 @@ def plain(obj: object) -> object:
         return {str(k): plain(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [plain(v) for v in obj]
+    import torch
+
     if isinstance(obj, np.ndarray):
         return torch.from_numpy(np.ascontiguousarray(obj))
     if isinstance(obj, np.generic):
@@ -124,19 +182,34 @@ def save_checkpoint(
     if rig is not None:
         ckpt["rig"] = rig.to_dict()
     path = Path(path)
+    import torch
+
     with atomic_path(path) as tmp:
         torch.save(ckpt, tmp)
     return path
 
 
-def _read(path: Path) -> dict:
+def _torch_load(path: Path) -> dict:
+    import torch
+
+    # Older checkpoints hold torch.__version__ itself (a TorchVersion) in their training
+    # record; it is a str subclass and safe to read.
+    with torch.serialization.safe_globals([torch.torch_version.TorchVersion]):
+        return torch.load(path, map_location="cpu", weights_only=True)
+
+
+def _read(path: Path, reader: str = "torch") -> dict:
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} does not exist")
+    if reader not in ("torch", "numpy"):
+        raise ValueError(f"reader must be 'torch' or 'numpy', not {reader!r}")
     try:
-        # Older checkpoints hold torch.__version__ itself (a TorchVersion) in their training
-        # record; it is a str subclass and safe to read.
-        with torch.serialization.safe_globals([torch.torch_version.TorchVersion]):
-            ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        if reader == "numpy":
+            from livedance.model import torchzip
+
+            ckpt = torchzip.load(path)
+        else:
+            ckpt = _torch_load(path)
     except (
         RuntimeError,
         pickle.UnpicklingError,
@@ -148,6 +221,7 @@ def _read(path: Path) -> dict:
         ImportError,
         IndexError,
         KeyError,
+        TypeError,
         UnicodeDecodeError,
     ) as err:
         raise CheckpointError(
@@ -167,6 +241,7 @@ def load_checkpoint(
     *,
     skeleton: str | None = None,
     feature_config: FeatureConfig | None = None,
+    reader: str = "torch",
 ) -> Checkpoint:
     """Load and check a checkpoint.
 
@@ -174,13 +249,16 @@ def load_checkpoint(
         path: the ``.pt`` file.
         skeleton: if given, the skeleton name the caller needs.
         feature_config: if given, the feature settings the caller will feed.
+        reader: ``"torch"`` (``torch.load``; the model is built at once) or ``"numpy"`` (no
+            torch: ``livedance.model.torchzip``; the weights of a recurrent model are checked
+            against its configuration, the model is built when first asked for).
 
     Raises:
         CheckpointError: missing, truncated or foreign file; another skeleton or feature layout
             than asked for or than this version of livedance defines; weights that do not fit.
     """
     path = Path(path)
-    ckpt = _read(path)
+    ckpt = _read(path, reader)
     try:
         sk_info = ckpt["skeleton"]
         try:
@@ -213,13 +291,18 @@ def load_checkpoint(
             raise CheckpointError(f"{path} has unusable model arguments: {err}") from None
         if cfg.n_features != fc.dim or cfg.pose_dim != len(ckpt["pose_channels"]):
             raise CheckpointError(f"{path}: model sizes do not match its features and skeleton")
-        model = DanceModel(cfg)
-        try:
-            model.load_state_dict(ckpt["state_dict"])
-        except (RuntimeError, TypeError) as err:
-            first = str(err).strip().splitlines()[0]
-            raise CheckpointError(f"{path}: weights do not fit the model ({first})") from None
-        bad = [k for k, v in ckpt["state_dict"].items() if not torch.isfinite(v).all()]
+        weights = ckpt["state_dict"]
+        if not isinstance(weights, dict):
+            raise CheckpointError(f"{path}: weights do not fit the model (no state dict)")
+        model = None
+        from livedance.model.faststep import FAST_ARCHS
+
+        if reader == "torch" or cfg.arch not in FAST_ARCHS:
+            model = _build_model(cfg, weights, path)  # checks the weights against the model
+        else:
+            _check_weights(cfg, weights, path)
+        weights = {k: np.asarray(v) for k, v in weights.items()}  # views of the tensors' memory
+        bad = [k for k, v in weights.items() if not np.isfinite(v).all()]
         if bad:
             raise CheckpointError(
                 f"checkpoint {path} holds non-finite weights (NaN or inf in {', '.join(bad[:3])}"
@@ -241,7 +324,7 @@ def load_checkpoint(
                 raise CheckpointError(f"{path}: {err}") from None
     except KeyError as err:
         raise CheckpointError(f"{path} lacks the entry {err.args[0]!r}") from None
-    model.eval()
     return Checkpoint(
-        model, sk, fc, norm, ckpt.get("training", {}), ckpt.get("metrics", {}), path, rig
-    )
+        cfg, weights, sk, fc, norm, ckpt.get("training", {}), ckpt.get("metrics", {}), path, rig,
+        _model=model,
+    )  # fmt: skip

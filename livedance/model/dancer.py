@@ -3,19 +3,23 @@
 from __future__ import annotations
 
 import os
+import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
 from livedance.features import FeatureConfig
 from livedance.model import DEFAULT_MODEL
 from livedance.model.checkpoint import Checkpoint, load_checkpoint
-from livedance.model.faststep import FastState, FastStep, fast_step_for
-from livedance.model.network import State
+from livedance.model.config import ModelConfig
+from livedance.model.faststep import FAST_ARCHS, FastState, FastStep
 from livedance.model.poses import RootState, decode_channels, decode_frame
 from livedance.model.rig import Rig
 from livedance.model.sampling import ContextState, Draws, context_indices
 from livedance.skeleton import Skeleton
+
+if TYPE_CHECKING:
+    from livedance.model.network import DanceModel, State
 
 
 class Dancer:
@@ -27,6 +31,11 @@ class Dancer:
     steps and ``generate`` run the same step, frame after frame. When the
     checkpoint has a rig (``livedance.rig``) every bone of the output is held to the training
     data's length (``rigid``, default on); the network's own feedback is left as it made it.
+
+    The compiled step needs no torch: a ``Dancer`` of a recurrent checkpoint read by
+    ``load_dancer`` runs without importing it (``live`` starts faster). The PyTorch model
+    (``model``) is built when asked for, or at once without a compiled step; ``threads`` is
+    applied to torch then (or at once when torch is already imported).
     """
 
     def __init__(
@@ -37,12 +46,10 @@ class Dancer:
         rigid: bool = True,
         fast: bool = True,
     ) -> None:
-        if threads is not None:
-            torch.set_num_threads(threads)
+        self._threads = threads
+        self._model: DanceModel | None = None
         self.checkpoint = ckpt
-        self.model = ckpt.model.eval()
-        for p in self.model.parameters():
-            p.requires_grad_(False)
+        self.config: ModelConfig = ckpt.config
         self.skeleton: Skeleton = ckpt.skeleton
         self.feature_config: FeatureConfig = ckpt.feature_config
         n = ckpt.norm
@@ -50,10 +57,14 @@ class Dancer:
         self._pmean = n.pose_mean.astype(np.float64)  # channels are decoded in float64
         self._pstd = n.pose_std.astype(np.float64)
         self.rig: Rig | None = ckpt.rig if rigid else None
-        self.fast: FastStep | None = fast_step_for(self.model) if fast else None
+        self.fast: FastStep | None = (
+            FastStep(ckpt.config, ckpt.weights) if fast and ckpt.arch in FAST_ARCHS else None
+        )
+        if self.fast is None or "torch" in sys.modules:
+            _ = self.model  # the PyTorch step is the one used, or torch is loaded anyway
         self.state: State | FastState = {}
         self.root_state = RootState()
-        cfg = self.model.config
+        cfg = self.config
         self._ctx_channels = (
             context_indices(self.feature_config.names) if cfg.context else np.zeros(0, np.int64)
         )
@@ -63,18 +74,32 @@ class Dancer:
         self.reset()
 
     @property
+    def model(self) -> DanceModel:
+        """The PyTorch ``DanceModel`` (eval mode, no gradients), built the first time."""
+        if self._model is None:
+            import torch
+
+            if self._threads is not None:
+                torch.set_num_threads(self._threads)
+            model = self.checkpoint.model.eval()
+            for p in model.parameters():
+                p.requires_grad_(False)
+            self._model = model
+        return self._model
+
+    @property
     def fps(self) -> float:
         return self.feature_config.fps
 
     @property
     def arch(self) -> str:
-        return self.model.config.arch
+        return self.config.arch
 
     @property
     def samples(self) -> bool:
         """Whether the model samples its poses (a mixture head); if not, seed and temperature
         change nothing."""
-        cfg = self.model.config
+        cfg = self.config
         return cfg.mixtures > 0 or cfg.feedback_noise > 0
 
     @property
@@ -100,20 +125,23 @@ class Dancer:
         """
         if seed is not None:
             self._seed = int(seed)
-        torch.manual_seed(self._seed)
+        if self._model is not None:
+            import torch
+
+            torch.manual_seed(self._seed)
         self.state = self.fast.init_state() if self.fast else self.model.init_state(1)
         if isinstance(self.state, FastState):
             self.state.seed(self._seed)
             self.state.temperature[0] = self._temperature
-        cfg = self.model.config
+        cfg = self.config
         self._draws = Draws(self._seed, cfg.pose_dim, cfg.draw_smoothing)
         self._context = (
             ContextState(
                 self._ctx_channels,
-                self.model.config.context,
-                len(self._fmean) if self.model.config.context_means else 0,
+                cfg.context,
+                len(self._fmean) if cfg.context_means else 0,
             )
-            if self.model.config.context
+            if cfg.context
             else None
         )
         self.root_state = RootState()
@@ -143,6 +171,8 @@ class Dancer:
         """One step of the model on a normalised frame (F,) -> normalised pose (P,)."""
         if self.fast is not None:
             return self.fast.step(x, self.state)
+        import torch
+
         if self._context is not None:
             x = np.concatenate([x, self._context.update(x)])
         draws = self._draws.next()
@@ -166,6 +196,8 @@ class Dancer:
         self.reset(seed)
         if self.fast is not None or self.samples or self._context is not None:
             return self.run(features)
+        import torch
+
         x = self._normalise(self._check(features))
         with torch.inference_mode():
             y = self.model.generate(torch.from_numpy(x)).numpy()
@@ -212,9 +244,10 @@ def load_dancer(
     rigid: bool = True,
     fast: bool = True,
 ) -> Dancer:
-    """Load a checkpoint (see ``load_checkpoint``) into a ``Dancer``."""
+    """Load a checkpoint (see ``load_checkpoint``) into a ``Dancer``, without torch where the
+    architecture has a compiled step (``reader="numpy"``)."""
     return Dancer(
-        load_checkpoint(path, skeleton=skeleton, feature_config=feature_config),
+        load_checkpoint(path, skeleton=skeleton, feature_config=feature_config, reader="numpy"),
         threads=threads,
         rigid=rigid,
         fast=fast,

@@ -25,18 +25,48 @@ the user's cache when that is read-only), so only the first use after an install
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
+
 import numpy as np
 
 from livedance.features import FeatureConfig
-from livedance.model.network import DanceModel, ModelConfig
+from livedance.model.config import ModelConfig
 from livedance.model.sampling import CONTEXT_TAU, context_indices, context_lags, stream_key
 
 FAST_ARCHS: tuple[str, ...] = ("lstm-sa", "lstm", "am")
 _ARCH_CODE = {"lstm": 0, "am": 1, "lstm-sa": 2}
 
 
-def _f64(t) -> np.ndarray:
-    return t.detach().cpu().double().numpy()
+def weight_shapes(cfg: ModelConfig) -> dict[str, tuple[int, ...]]:
+    """The name and shape of every weight ``DanceModel(cfg).state_dict()`` holds, for the
+    recurrent architectures (``FAST_ARCHS``), without building the network (no torch);
+    ``tests/test_faststep.py`` checks it against the network."""
+    if cfg.arch not in FAST_ARCHS:
+        raise ValueError(f"no fast step for arch {cfg.arch!r}")
+    H, P = cfg.hidden, cfg.pose_dim
+    shapes: dict[str, tuple[int, ...]] = {}
+    if cfg.genre_input:
+        C, G = cfg.context_dim, cfg.genre_input
+        shapes.update(genre_w=(C, G), genre_b=(G,), genre_mean=(C,), genre_std=(C,))
+    n_enc = cfg.n_features + cfg.context_dim + cfg.genre_input + P
+    n_dec = H + (P if cfg.pose_to_decoder else 0)
+    for name, n_in, layers in (
+        ("encoder", n_enc, cfg.enc_layers),
+        ("decoder", n_dec, cfg.dec_layers),
+    ):
+        for i in range(layers):
+            shapes[f"{name}.gates.{i}.weight"] = (4 * H, (n_in if i == 0 else H) + H)
+            shapes[f"{name}.gates.{i}.bias"] = (4 * H,)
+    if cfg.arch == "lstm-sa":
+        shapes.update({"self_attn.qkv.weight": (3 * H, H), "self_attn.qkv.bias": (3 * H,),
+                       "self_attn.proj.weight": (H, H), "self_attn.proj.bias": (H,)})  # fmt: skip
+    if cfg.arch in ("lstm-sa", "am"):
+        shapes.update({"attn.q.weight": (H, H), "attn.q.bias": (H,), "attn.k.weight": (H, H)})
+    shapes.update({"head.weight": (cfg.head_dim, H), "head.bias": (cfg.head_dim,)})
+    if cfg.genres:
+        shapes.update({"genre_head.weight": (cfg.genres, H), "genre_head.bias": (cfg.genres,)})
+    return shapes
 
 
 def _f32(a: np.ndarray) -> np.ndarray:
@@ -46,15 +76,15 @@ def _f32(a: np.ndarray) -> np.ndarray:
 class _Stack:
     """Stacked LSTM weights, transposed for ``x @ w``, split into input and recurrent rows."""
 
-    def __init__(self, stack) -> None:
-        self.H = H = stack.hidden
-        self.layers = len(stack.gates)
+    def __init__(self, weights: Mapping[str, np.ndarray], name: str, layers: int, H: int) -> None:
+        self.H = H
+        self.layers = layers
         xs, hs, bs = [], [], []
-        for lin in stack.gates:
-            w = _f32(_f64(lin.weight).T)  # (n + H, 4H): rows of the input, then of h
+        for i in range(layers):
+            w = _f32(weights[f"{name}.gates.{i}.weight"].T)  # (n + H, 4H): rows of the input, of h
             xs.append(np.ascontiguousarray(w[:-H]))
             hs.append(np.ascontiguousarray(w[-H:]))
-            bs.append(_f32(_f64(lin.bias)))
+            bs.append(_f32(weights[f"{name}.gates.{i}.bias"]))
         deeper_x = np.stack(xs[1:]) if self.layers > 1 else np.zeros((0, H, 4 * H), np.float32)
         deeper_h = np.stack(hs[1:]) if self.layers > 1 else np.zeros((0, H, 4 * H), np.float32)
         self.weights = (xs[0], hs[0], deeper_x, deeper_h)
@@ -100,11 +130,22 @@ class FastState:
 class FastStep:
     """``DanceModel._step`` for one stream, compiled; see the module docstring."""
 
-    def __init__(self, model: DanceModel) -> None:
-        cfg = model.config
+    def __init__(self, model, weights: Mapping[str, np.ndarray] | None = None) -> None:
+        """``FastStep(config, weights)``: a ``ModelConfig`` and its state dict as arrays (what
+        ``load_checkpoint`` reads without torch), or ``FastStep(model)`` for a ``DanceModel``."""
+        if weights is None:  # a DanceModel: its weights as float64 arrays
+            cfg = model.config
+            weights = {k: v.detach().cpu().double().numpy() for k, v in model.state_dict().items()}
+        else:
+            cfg = model
         if cfg.arch not in FAST_ARCHS:
             raise ValueError(f"no fast step for arch {cfg.arch!r}")
+
+        def w(name: str) -> np.ndarray:
+            return np.asarray(weights[name], dtype=np.float64)
+
         self.arch = cfg.arch
+        self.config = cfg
         self.H, self.lookback, self.P, self.F = (
             cfg.hidden,
             cfg.lookback,
@@ -112,6 +153,7 @@ class FastStep:
             cfg.n_features,
         )
         H = self.H
+        scale = 1.0 / math.sqrt(H)  # the attentions' scale (network.SelfAttention, QueryAttention)
         self.residual = cfg.mixture_change if cfg.mixtures else cfg.residual
         self.K = cfg.mixtures
         self.rho = float(cfg.draw_smoothing)
@@ -127,33 +169,31 @@ class FastStep:
         self.ctx_a = float(np.exp(-1.0 / CONTEXT_TAU))
         self.context_means = cfg.context_means
         if cfg.genre_input:
-            self.genre_w = _f32(_f64(model.genre_w))  # (C, G)
-            self.genre_b = _f32(_f64(model.genre_b))
-            self.genre_mean = _f32(_f64(model.genre_mean))
-            self.genre_std = _f32(_f64(model.genre_std))
+            self.genre_w = _f32(w("genre_w"))  # (C, G)
+            self.genre_b = _f32(w("genre_b"))
+            self.genre_mean = _f32(w("genre_mean"))
+            self.genre_std = _f32(w("genre_std"))
         else:
             self.genre_w = np.zeros((0, 0), np.float32)
             self.genre_b = np.zeros(0, np.float32)
             self.genre_mean = np.zeros(0, np.float32)
             self.genre_std = np.zeros(0, np.float32)
         self.pose_to_decoder = cfg.pose_to_decoder
-        self.enc = _Stack(model.encoder)
-        self.dec = _Stack(model.decoder)
-        hw, hb = _f64(model.head.weight), _f64(model.head.bias)  # (P, H), (P,)
+        self.enc = _Stack(weights, "encoder", cfg.enc_layers, H)
+        self.dec = _Stack(weights, "decoder", cfg.dec_layers, H)
+        hw, hb = w("head.weight"), w("head.bias")  # (P, H), (P,)
         cols_w, cols_b = [hw.T], [hb]
         if cfg.arch in ("lstm-sa", "am"):
-            a = model.attn
-            wq, bq, wk = _f64(a.q.weight), _f64(a.q.bias), _f64(a.k.weight)
-            cols_w.append(a.scale * (wq.T @ wk))  # h -> query over the keys, (H, H)
-            cols_b.append(a.scale * (bq @ wk))
+            wq, bq, wk = w("attn.q.weight"), w("attn.q.bias"), w("attn.k.weight")
+            cols_w.append(scale * (wq.T @ wk))  # h -> query over the keys, (H, H)
+            cols_b.append(scale * (bq @ wk))
         self.head_w = _f32(np.hstack(cols_w))  # (H, P [+ H])
         self.head_b = _f32(np.concatenate(cols_b))
         if cfg.arch == "lstm-sa":
-            sa = model.self_attn
-            w, b = _f64(sa.qkv.weight), _f64(sa.qkv.bias)
-            wp, bp = _f64(sa.proj.weight), _f64(sa.proj.bias)
-            wq, wk, wv = w[:H] * sa.scale, w[H : 2 * H], w[2 * H :]
-            bq, bk, bv = b[:H] * sa.scale, b[H : 2 * H], b[2 * H :]
+            wt, b = w("self_attn.qkv.weight"), w("self_attn.qkv.bias")
+            wp, bp = w("self_attn.proj.weight"), w("self_attn.proj.bias")
+            wq, wk, wv = wt[:H] * scale, wt[H : 2 * H], wt[2 * H :]
+            bq, bk, bv = b[:H] * scale, b[H : 2 * H], b[2 * H :]
             self.qkv_w = _f32(np.hstack([wq.T, wk.T, (wp @ wv).T]))  # (H, 3H)
             self.qkv_b = _f32(np.concatenate([bq, bk, wp @ bv + bp]))
         else:
@@ -224,13 +264,18 @@ class FastStep:
 
 def warm_up() -> None:
     """Compile (or load from numba's cache) the step, so that the first real use starts at once."""
-    FastStep(DanceModel(ModelConfig(arch="lstm-sa", hidden=8, lookback=2)))
-    FastStep(DanceModel(ModelConfig(arch="lstm-sa", hidden=8, lookback=2, mixtures=2, context=2)))
+    rng = np.random.default_rng(0)
+    for cfg in (
+        ModelConfig(arch="lstm-sa", hidden=8, lookback=2),
+        ModelConfig(arch="lstm-sa", hidden=8, lookback=2, mixtures=2, context=2),
+    ):
+        weights = {k: rng.normal(0, 0.1, s) for k, s in weight_shapes(cfg).items()}
+        FastStep(cfg, weights)
 
 
-def fast_step_for(model: DanceModel) -> FastStep | None:
-    """A ``FastStep`` for ``model`` when its architecture has one, else None."""
+def fast_step_for(model) -> FastStep | None:
+    """A ``FastStep`` for ``model`` (a ``DanceModel``) when its architecture has one, else None."""
     return FastStep(model) if model.config.arch in FAST_ARCHS else None
 
 
-__all__ = ["FAST_ARCHS", "FastState", "FastStep", "fast_step_for", "warm_up"]
+__all__ = ["FAST_ARCHS", "FastState", "FastStep", "fast_step_for", "warm_up", "weight_shapes"]

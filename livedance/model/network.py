@@ -33,96 +33,20 @@ Two deliberate differences from the paper, both measured:
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
+from livedance.model.config import ARCHS, ModelConfig
 from livedance.model.sampling import (
-    CONTEXT_CHANNELS,
     LOG_SIGMA_MAX,
     LOG_SIGMA_MIN,
     sample_mixture,
 )
 
-ARCHS: tuple[str, ...] = ("lstm-sa", "lstm", "am", "sa", "cnn")
-
 State = dict[str, Tensor]
-
-
-@dataclass
-class ModelConfig:
-    """Constructor arguments of a dance model; stored in checkpoints as a plain dict."""
-
-    arch: str = "lstm-sa"  # one of ARCHS
-    n_features: int = 28  # music feature vector length (FeatureConfig().dim)
-    pose_dim: int = 73  # output channels: J*D joint coordinates (+4 root channels for dwm23)
-    hidden: int = 128  # units per LSTM layer and width of the attention (paper: 128)
-    enc_layers: int = 3  # encoder LSTM layers (paper: 3)
-    dec_layers: int = 3  # decoder LSTM layers (paper: 3)
-    lookback: int = 15  # past frames the attention / convolution window covers (paper: 15)
-    sa_blocks: int = 2  # self-attention blocks of the `sa` baseline
-    cnn_layers: int = 3  # temporal convolution layers of the `cnn` baseline
-    kernel: int = 5  # temporal convolution width of the `cnn` baseline
-    dropout: float = 0.0  # dropout on the decoder input during training
-    residual: bool = False  # emit fed-back pose + a learned change (Martinez et al. 2017)
-    pose_to_decoder: bool = True  # LSTM archs: the decoder also reads the fed-back pose
-    mixtures: int = 0  # LSTM archs, > 0: a mixture density head of this many diagonal Gaussians
-    #   over the change from the fed-back pose, sampled (livedance.model.sampling); 0: dense head
-    mixture_change: bool = False  # the mixture's means are changes from the fed-back pose
-    #   (True) or poses (False; True drifted off in free generation, see models/README.md)
-    feedback_noise: float = 0.0  # dense head, > 0: sampling by Gaussian noise of this std
-    #   (times the temperature) on the fed-back pose, as in training; the output stays clean
-    draw_smoothing: float = 0.0  # sampling: AR(1) coefficient of the draws across frames
-    #   (0: fresh every frame; near 1: the deviations from the means change slowly)
-    context: int = 0  # > 0: a slow music context (autocorrelation at this many lags of log RMS
-    #   and onset strength, livedance.model.sampling) is an extra input; 0: none
-    context_means: bool = False  # the context also carries every feature's weighted mean
-    genre_input: int = 0  # > 0 (with context): the model reads the probabilities of this many
-    #   genres from a fixed linear estimator over the music context (fitted on the train songs)
-    genres: int = 0  # > 0: an auxiliary genre head on the encoder (training only); 0: none
-
-    def __post_init__(self) -> None:
-        if self.arch not in ARCHS:
-            raise ValueError(f"unknown arch {self.arch!r}: choose one of {', '.join(ARCHS)}")
-        for name in ("n_features", "pose_dim", "hidden", "enc_layers", "dec_layers", "lookback"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be at least 1, not {getattr(self, name)}")
-        if self.genre_input and not self.context:
-            raise ValueError("genre_input needs a music context (context > 0)")
-        for name in ("mixtures", "context", "genres", "genre_input"):
-            if int(getattr(self, name)) < 0:
-                raise ValueError(f"{name} must not be negative, not {getattr(self, name)}")
-        if float(self.feedback_noise) < 0 or (self.feedback_noise and self.mixtures):
-            raise ValueError("feedback_noise must be >= 0, and only for a dense head")
-        if not 0.0 <= float(self.draw_smoothing) < 1.0:
-            raise ValueError(f"draw_smoothing must be in [0, 1), not {self.draw_smoothing}")
-        if self.mixtures and self.arch not in ("lstm-sa", "lstm", "am"):
-            raise ValueError(f"a mixture head needs an LSTM arch, not {self.arch!r}")
-        if self.arch == "cnn" and self.lookback - self.cnn_layers * (self.kernel - 1) < 1:
-            raise ValueError(
-                f"lookback {self.lookback} is too short for {self.cnn_layers} convolutions "
-                f"of width {self.kernel}"
-            )
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @property
-    def context_dim(self) -> int:
-        """Extra input channels of the music context (``sampling.CONTEXT_CHANNELS`` x lags, then
-        the averages of the features)."""
-        if not self.context:
-            return 0
-        return len(CONTEXT_CHANNELS) * self.context + (self.n_features if self.context_means else 0)
-
-    @property
-    def head_dim(self) -> int:
-        """Outputs of the head: the pose, or the mixture's logits, mean changes and log stds."""
-        K, P = self.mixtures, self.pose_dim
-        return K * (1 + 2 * P) if K else P
 
 
 class LSTMStack(nn.Module):

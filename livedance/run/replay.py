@@ -156,7 +156,7 @@ def replay_song(
             bar.close()
     elapsed = time.perf_counter() - t0
     audio_s = samples / rate
-    lookback = int(getattr(getattr(dancer.model, "config", None), "lookback", 1))
+    lookback = int(getattr(getattr(dancer, "config", None), "lookback", 1))
     if audio_s * cfg.fps < lookback:
         raise AudioError(
             f"{song}: {audio_s:.2f} s of audio gives {len(joints)} frames, fewer than the "
