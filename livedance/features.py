@@ -221,80 +221,69 @@ class FeatureExtractor:
         cfg = self.config
         # _pending holds canonical samples from absolute index `base` on: both hops (frame and
         # tempo) consume them in sample order, and a sample is kept until both have used it.
+        pending = self._pending
         base = min(self._pos, self._tpos)
-        end = base + len(self._pending)
-        norms: list[np.ndarray] = []
-        extras: list[np.ndarray] = []
-        th = cfg.tempo_hop
+        end = base + len(pending)
+        hop, th, wsize, sr = self.hop, cfg.tempo_hop, cfg.wsize, cfg.samplerate
+        kmax = max(0, (end - self._pos) // hop)
+        if kmax == 0 and self._tpos + th > end:
+            return np.zeros((0, cfg.dim), np.float32)
+        # The per-hop work, with everything it touches in locals (this loop is most of the
+        # extractor's time that is not aubio's): the same operations in the same order.
+        norms = np.empty((kmax, wsize // 2 + 1), np.float64)
+        extras = np.empty((kmax, 8), np.float32)
+        pvoc, onset, tempo, window = self._pvoc, self._onset, self._tempo, self._window
+        get_bpm, get_conf = tempo.get_bpm, tempo.get_confidence
+        pos, tpos, k = self._pos, self._tpos, 0
+        beat_hit, last_beat = self._beat_hit, self._last_beat
+        log10, log1p, sqrt, sin, cos, tau = (math.log10, math.log1p, math.sqrt, math.sin,
+                                             math.cos, 2 * math.pi)  # fmt: skip
         while True:
-            next_t = self._tpos + th
-            next_f = self._pos + self.hop
+            next_t = tpos + th
+            next_f = pos + hop
             if next_t <= next_f and next_t <= end:
-                chunk = self._pending[self._tpos - base : next_t - base]
-                self._tempo_step(chunk)
-                self._tpos = next_t
+                if tempo(pending[tpos - base : next_t - base])[0]:
+                    beat_hit = 1.0
+                    last_beat = int(tempo.get_last())
+                    self.beats.append(last_beat / sr)
+                tpos = next_t
             elif next_f <= end:
-                chunk = self._pending[self._pos - base : next_f - base]
-                norm, extra = self._frame_step(chunk)
-                norms.append(norm)
-                extras.append(extra)
-                self._pos = next_f
+                chunk = pending[pos - base : next_f - base]
+                norms[k] = pvoc(chunk).norm
+                fired = float(onset(chunk)[0])
+                strength = float(onset.get_descriptor())
+                n = len(chunk)
+                if n >= wsize:
+                    window[:] = chunk[-wsize:]
+                else:
+                    window[:-n] = window[n:]
+                    window[-n:] = chunk
+                rms = sqrt(float(np.dot(window, window)) / wsize)
+                bpm = float(get_bpm())
+                if last_beat is not None and bpm > 0:
+                    phase = ((next_f - last_beat) / (60.0 * sr / bpm)) % 1.0
+                    ps, pc = sin(tau * phase), cos(tau * phase)
+                else:
+                    ps, pc = 0.0, 1.0
+                extras[k] = (log10(max(rms, _LOG_FLOOR)), log1p(max(strength, 0.0)),
+                             1.0 if fired else 0.0, beat_hit, ps, pc, bpm / 100.0,
+                             float(get_conf()))  # fmt: skip
+                beat_hit = 0.0
+                k += 1
+                pos = next_f
             else:
                 break
-        keep_from = min(self._pos, self._tpos) - base
-        self._pending = self._pending[keep_from:]
-        if not norms:
+        self._pos, self._tpos, self.frames = pos, tpos, self.frames + k
+        self._beat_hit, self._last_beat = beat_hit, last_beat
+        self._pending = pending[min(pos, tpos) - base :]
+        if not k:
             return np.zeros((0, cfg.dim), np.float32)
-        energies = np.stack(norms) @ self._mel.T  # (k, n_filters)
+        energies = norms[:k] @ self._mel.T  # (k, n_filters)
         mfcc = np.log10(np.maximum(energies, MEL_FLOOR)) @ self._dct.T  # (k, n_mfcc)
-        out = np.concatenate([mfcc.astype(np.float32), np.stack(extras)], axis=1)
+        out = np.concatenate([mfcc.astype(np.float32), extras[:k]], axis=1)
         if not np.isfinite(out).all():
             out = np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
         return out
-
-    def _tempo_step(self, chunk: np.ndarray) -> None:
-        if self._tempo(chunk)[0]:
-            self._beat_hit = 1.0
-            self._last_beat = int(self._tempo.get_last())
-            self.beats.append(self._last_beat / self.config.samplerate)
-
-    def _frame_step(self, chunk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        cfg = self.config
-        spec = self._pvoc(chunk)
-        onset = float(self._onset(chunk)[0])
-        strength = float(self._onset.get_descriptor())
-        norm = np.array(spec.norm, dtype=np.float64)
-        n = len(chunk)
-        if n >= cfg.wsize:
-            self._window[:] = chunk[-cfg.wsize :]
-        else:
-            self._window[:-n] = self._window[n:]
-            self._window[-n:] = chunk
-        rms = math.sqrt(float(np.dot(self._window, self._window)) / cfg.wsize)
-        bpm = float(self._tempo.get_bpm())
-        end = self._pos + n
-        if self._last_beat is not None and bpm > 0:
-            period = 60.0 * cfg.samplerate / bpm
-            phase = ((end - self._last_beat) / period) % 1.0
-            ps, pc = math.sin(2 * math.pi * phase), math.cos(2 * math.pi * phase)
-        else:
-            ps, pc = 0.0, 1.0
-        extra = np.array(
-            [
-                math.log10(max(rms, _LOG_FLOOR)),
-                math.log1p(max(strength, 0.0)),
-                1.0 if onset else 0.0,
-                self._beat_hit,
-                ps,
-                pc,
-                bpm / 100.0,
-                float(self._tempo.get_confidence()),
-            ],
-            dtype=np.float32,
-        )
-        self._beat_hit = 0.0
-        self.frames += 1
-        return norm, extra
 
 
 def extract_file(

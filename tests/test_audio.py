@@ -75,3 +75,17 @@ def test_truncated_mp3_keeps_what_decodes(tmp_path, song):
     assert r.returncode == 0, r.stderr
     frames = int(r.stdout.split(": ")[1].split(" frames")[0])
     assert abs(frames - 228.17 / 2 * 25) < 25 * 10  # about half the song (VBR: not exactly)
+
+
+@pytest.mark.parametrize("span", [{}, {"start": 1.3, "duration": 2.2}])
+def test_large_blocks_are_the_codec_frames_joined(tmp_path, song, span):
+    from livedance.audio.decode import iter_audio_blocks, iter_large_blocks
+
+    wav = write_wav(tmp_path / "a.wav", music(4.0, 44100, 2), 44100)  # int16 samples
+    for path in (song, wav):
+        kw = span or {"duration": 4.0}
+        frames = [b for b, _ in iter_audio_blocks(path, **kw)]
+        large = [b for b, _ in iter_large_blocks(path, **kw)]
+        assert len(large) < len(frames) and all(b.dtype == np.float32 for b in large)
+        assert all(len(b) >= 0.2 * 44100 for b in large[:-1])
+        np.testing.assert_array_equal(np.concatenate(large), np.concatenate(frames))

@@ -211,3 +211,18 @@ def test_replay_video_takes_the_view_options(song, tmp_path):
     r = run_cli("replay", str(song), "--video", str(tmp_path / "x.mp4"), "--background",
                 "transparent", "--model", str(model), "--quiet")  # fmt: skip
     assert ".mov" in one_error_line(r)
+
+
+def test_replay_leaves_no_thread_behind(song, dancer, tmp_path):
+    import threading
+
+    def ours() -> list[str]:
+        return [t.name for t in threading.enumerate() if t.name.startswith("livedance-")]
+
+    replay_song(song, dancer, start=3.0, duration=2.0, progress=False)
+    assert ours() == []
+    bad = tmp_path / "bad.mp3"
+    bad.write_bytes(b"\xff\xfb" + bytes(3000))  # an MP3 frame header, then nothing decodable
+    with pytest.raises(AudioError):
+        replay_song(bad, dancer, progress=False)
+    assert ours() == []

@@ -93,22 +93,10 @@ def _open(path: Path):
     return container, streams[0]
 
 
-def iter_audio_blocks(
-    path: str | os.PathLike, *, start: float = 0.0, duration: float | None = None
+def _iter_raw(
+    path: str | os.PathLike, start: float, duration: float | None
 ) -> Iterator[tuple[np.ndarray, int]]:
-    """Decode ``path`` as a stream of float32 blocks (n, channels) at the file's rate.
-
-    Args:
-        path: the audio file.
-        start: seconds to skip from the beginning (exact to the sample).
-        duration: seconds to return after ``start``; None for the rest of the file.
-
-    Yields:
-        (block, samplerate) pairs.
-
-    Raises:
-        AudioError: missing, empty, unreadable or corrupt file, or a span outside the audio.
-    """
+    """The codec frames of ``path`` in the span, as (n, channels) arrays in their native dtype."""
     import av
 
     p = check_audio_path(path)
@@ -127,7 +115,7 @@ def iter_audio_blocks(
                 if skip is None:
                     skip = int(round(start * sr))
                     remaining = None if duration is None else int(round(duration * sr))
-                block = to_float32(_frame_to_array(frame))
+                block = _frame_to_array(frame)
                 if skip:
                     drop = min(skip, len(block))
                     block = block[drop:]
@@ -158,6 +146,26 @@ def iter_audio_blocks(
         raise AudioError(f"audio file {p} holds no decodable samples")
 
 
+def iter_audio_blocks(
+    path: str | os.PathLike, *, start: float = 0.0, duration: float | None = None
+) -> Iterator[tuple[np.ndarray, int]]:
+    """Decode ``path`` as a stream of float32 blocks (n, channels) at the file's rate.
+
+    Args:
+        path: the audio file.
+        start: seconds to skip from the beginning (exact to the sample).
+        duration: seconds to return after ``start``; None for the rest of the file.
+
+    Yields:
+        (block, samplerate) pairs, one per codec frame.
+
+    Raises:
+        AudioError: missing, empty, unreadable or corrupt file, or a span outside the audio.
+    """
+    for block, sr in _iter_raw(path, start, duration):
+        yield to_float32(block), sr
+
+
 def iter_large_blocks(
     path: str | os.PathLike,
     *,
@@ -170,19 +178,23 @@ def iter_large_blocks(
     A codec frame is about a thousand samples, and the feature extractor pays a fixed cost per
     block. Measured here (180 s of MP3, one core): blocks of 0.2 s cost the least; much larger
     ones (1 s) were up to 5x slower on some runs. Offline paths (``extract_file``, replay) read
-    audio through this.
+    audio through this. The codec frames are joined before ``to_float32`` (an elementwise
+    conversion, so the same samples), which then runs once per block instead of once per frame.
     """
     pending: list[np.ndarray] = []
     n = 0
     rate = 0
-    for block, rate in iter_audio_blocks(path, start=start, duration=duration):
+    for block, rate in _iter_raw(path, start, duration):
+        if pending and block.dtype != pending[0].dtype:  # a format change inside the stream
+            yield to_float32(np.concatenate(pending)), rate
+            pending, n = [], 0
         pending.append(block)
         n += len(block)
         if n >= seconds * rate:
-            yield (np.concatenate(pending) if len(pending) > 1 else pending[0]), rate
+            yield to_float32(np.concatenate(pending) if len(pending) > 1 else pending[0]), rate
             pending, n = [], 0
     if pending:
-        yield np.concatenate(pending), rate
+        yield to_float32(np.concatenate(pending)), rate
 
 
 def load_audio(

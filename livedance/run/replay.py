@@ -1,9 +1,10 @@
 """Replay songs offline into pose files and videos (``livedance replay`` and ``demo``).
 
-The offline path, one for replay and eval: decode -> the same ``FeatureExtractor`` as the live
-microphone, fed 0.2 s of audio at a time -> ``Dancer.run`` (the compiled live step looping
-over every frame of the piece in one call) on a second thread, so the model steps one piece
-while the next decodes. Tests show it gives the poses ``Dancer.step`` gives frame by frame.
+The offline path, one for replay and eval: decode (on a thread of its own: PyAV decodes with
+the GIL released) -> the same ``FeatureExtractor`` as the live microphone, fed 0.2 s of audio
+at a time -> ``Dancer.run`` (the compiled live step looping over every frame of the piece in
+one call, also without the GIL) on a third thread, in pieces of ``MODEL_PIECE`` frames, so the
+model steps one piece while the next is decoded and analysed. Tests show it gives the poses ``Dancer.step`` gives frame by frame.
 Every output is written atomically after the whole dance is computed: an interrupted run leaves
 no half file. ``replay_many`` runs a set of songs, several processes at a time.
 """
@@ -22,6 +23,58 @@ import numpy as np
 from livedance.audio.decode import iter_large_blocks, probe_duration
 from livedance.errors import AudioError
 from livedance.sinks.posefile import PoseFile, check_output_path, save_poses
+
+MODEL_PIECE = 50  # frames handed to the model thread at a time (2 s): fewer, larger calls
+# keep its Python work (decoding channels, the rig, grounding) off the feature thread's GIL
+
+
+class _Decoder:
+    """``iter_large_blocks`` on a thread of its own, handing blocks over through a bounded queue.
+
+    PyAV decodes with the GIL released, so decoding overlaps the feature extractor. The blocks
+    are the very ones ``iter_large_blocks`` yields; an error in decoding is raised in the
+    caller's loop. ``close`` stops the thread early (within one block).
+    """
+
+    _END = object()
+
+    def __init__(self, song: Path, start: float, duration: float | None) -> None:
+        self._queue: queue.Queue = queue.Queue(maxsize=16)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._work, args=(song, start, duration),
+                                        name="livedance-decode", daemon=True)  # fmt: skip
+        self._thread.start()
+
+    def _work(self, song: Path, start: float, duration: float | None) -> None:
+        blocks = iter_large_blocks(song, start=start, duration=duration)
+        try:
+            for item in blocks:
+                if not self._put(item):
+                    return
+            self._put(self._END)
+        except BaseException as err:  # raised again in the consuming thread
+            self._put(err)
+        finally:
+            blocks.close()
+
+    def _put(self, item: object) -> bool:
+        while not self._stop.is_set():
+            try:
+                self._queue.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def __iter__(self):
+        while (item := self._queue.get()) is not self._END:
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join()
 
 
 class _ModelThread:
@@ -134,23 +187,33 @@ def replay_song(
             bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]",
         )
     t0 = time.perf_counter()
+    decoder = _Decoder(song, start, duration)
     model = _ModelThread(dancer)
     extractor = None
     samples = 0
     rate = 0
+    piece: list[np.ndarray] = []  # feature frames not yet handed to the model
+    waiting = 0
     try:
-        for block, rate in iter_large_blocks(song, start=start, duration=duration):
+        for block, rate in decoder:
             if extractor is None:
                 extractor = FeatureExtractor(cfg, input_rate=rate)
             samples += len(block)
-            model.put(extractor.push(block))
+            feats = extractor.push(block)
+            piece.append(feats)
+            waiting += len(feats)
+            if waiting >= MODEL_PIECE:
+                model.put(np.concatenate(piece))
+                piece, waiting = [], 0
             if bar is not None:
                 bar.update(min(len(block) / rate, bar.total - bar.n))
         if extractor is None:
             raise AudioError(f"{song} holds no audio in the span asked for")
-        model.put(extractor.flush())
+        piece.append(extractor.flush())
+        model.put(np.concatenate(piece))
         joints, roots = model.finish()
     finally:
+        decoder.close()
         model.close()
         if bar is not None:
             bar.close()
