@@ -340,3 +340,20 @@ def test_rhythm_loss_sees_the_metre_of_the_motion() -> None:
     assert torch.isfinite(out.grad).all() and out.grad.abs().sum() > 0
     mask[0, 5, 0] = False  # an unknown joint: the chunk does not count
     assert loss(swing(32), swing(24), mask).item() == 0.0
+
+
+def test_accel_error_sees_a_zigzag_that_the_speed_term_does_not() -> None:
+    from livedance.model.network import speed_error
+    from livedance.train.loop import accel_error
+
+    t = torch.arange(40, dtype=torch.float32)
+    smooth = (0.1 * t).reshape(1, 40, 1)  # steady motion: 0.1 a frame
+    zigzag = smooth + 0.05 * (-1.0) ** t.reshape(1, 40, 1)  # the same travel, trembling
+    mask = torch.ones(1, 40, 1, dtype=torch.bool)
+    assert accel_error(smooth, smooth, mask).item() == pytest.approx(0.0, abs=1e-9)
+    assert (
+        accel_error(zigzag, smooth, mask).item()
+        > 100 * accel_error(smooth * 1.1, smooth, mask).item()
+    )
+    # the speed term barely tells them apart (mean |change| 0.1 vs ~0.11)
+    assert speed_error(zigzag, smooth, mask).item() < 1.0 < accel_error(zigzag, smooth, mask).item()

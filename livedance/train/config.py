@@ -55,6 +55,7 @@ class TrainConfig:
     bone_weight: float = 0.0  # weight of the relative bone-length error term
     rhythm_weight: float = 0.0  # weight of the joint-speed autocorrelation term (the metre)
     rhythm_lag: int = 48  # most frames of lag of that autocorrelation
+    accel_weight: float = 0.0  # weight of the per-chunk mean-acceleration term (against jitter)
     genre_balance: float = 0.0  # chunks per genre: 0 by frames, 1 every genre equally often
     genre_weight: float = 0.0  # weight of the auxiliary genre head's cross-entropy
     grad_clip: float = 1.0  # max gradient norm
@@ -100,6 +101,7 @@ class TrainConfig:
             "speed_weight",
             "bone_weight",
             "rhythm_weight",
+            "accel_weight",
             "max_minutes",
             "genre_balance",
             "genre_weight",

@@ -11,7 +11,8 @@ Revolution's curriculum does. The loss is MSEM (masked MSE) of the pose channels
 relative error of each channel's mean speed over the chunk (direction-free: a frozen mean pose
 cannot hide in it), plus ``bone_weight`` x the relative bone-length error (``BoneLoss``), plus
 ``rhythm_weight`` x the error of how the joint speed repeats over the chunk (``RhythmLoss``: its
-autocorrelation, the metre).
+autocorrelation, the metre), plus ``accel_weight`` x the speed term one derivative up
+(``accel_error``: neither jerkier nor smoother than the dance).
 Adam, validation loss per epoch, early stopping on it (best weights kept), a time cap.
 Statistics for normalisation come from the training split only and go into the checkpoint.
 """
@@ -30,7 +31,13 @@ from livedance.atomic import atomic_path, check_writable_dir
 from livedance.errors import ConfigError, DataError
 from livedance.features import FeatureConfig
 from livedance.model.checkpoint import Normalisation, save_checkpoint
-from livedance.model.network import DanceModel, ModelConfig, count_parameters, masked_mse
+from livedance.model.network import (
+    DanceModel,
+    ModelConfig,
+    count_parameters,
+    masked_mse,
+    speed_error,
+)
 from livedance.model.poses import encode_poses, pose_channel_names
 from livedance.model.rig import Rig, rig_for_training
 from livedance.model.sampling import context_indices, fit_genre_estimator, music_context
@@ -135,6 +142,14 @@ class RhythmLoss:
         ac_true = self.autocorrelation(self.speed(target)).detach()
         err = ((ac_out - ac_true) ** 2).mean(1)
         return (err * known).sum() / known.sum().clamp(min=1.0)
+
+
+def accel_error(out: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """The speed term one derivative up: the squared relative error of each channel's mean
+    absolute frame-to-frame change of velocity over the chunk. A dance that zigzags from frame
+    to frame (jerky) pays for it as much as one too smooth to move."""
+    known = mask[:, 1:] & mask[:, :-1]
+    return speed_error(out[:, 1:] - out[:, :-1], target[:, 1:] - target[:, :-1], known)
 
 
 def _masked_stats(x: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -282,6 +297,8 @@ def evaluate(
                 loss = loss + cfg.bone_weight * bone_loss(out, p[sl], m[sl])
             if rhythm_loss is not None and cfg.rhythm_weight > 0:
                 loss = loss + cfg.rhythm_weight * rhythm_loss(out, p[sl], m[sl])
+            if cfg.accel_weight > 0:
+                loss = loss + cfg.accel_weight * accel_error(out, p[sl], m[sl])
             total += loss.item() * len(f[sl])
             n += len(f[sl])
     model.train()
@@ -369,6 +386,8 @@ def train_model(
                 loss = loss + cfg.bone_weight * bone_loss(out, p, m)
             if cfg.rhythm_weight > 0:
                 loss = loss + cfg.rhythm_weight * rhythm_loss(out, p, m)
+            if cfg.accel_weight > 0:
+                loss = loss + cfg.accel_weight * accel_error(out, p, m)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
