@@ -249,3 +249,35 @@ def test_feature_cache_hits_and_keys(tmp_path):
     assert cache_key(wav, CFG, None) != cache_key(wav, FeatureConfig(n_mfcc=13), None)
     write_wav(wav, music(2.0, 22050, seed=5), 22050)  # new content, new key
     assert not (cached_features(wav, CFG, cache_dir=cache) == 7).all()
+
+
+def test_fill_cache_extracts_the_missing_files_on_several_cores(tmp_path):
+    from livedance.data.cache import fill_cache
+
+    wavs = [write_wav(tmp_path / f"{i}.wav", music(1.5, 22050, seed=i), 22050) for i in range(3)]
+    cache = tmp_path / "cache"
+    cached_features(wavs[0], CFG, cache_dir=cache)  # one is there already
+    assert fill_cache([*wavs, tmp_path / "missing.wav"], CFG, cache_dir=cache, jobs=2) == 2
+    assert len(list(cache.glob("*.npy"))) == 3
+    for w in wavs:  # what the processes wrote is what extraction gives
+        entry = cache / f"{cache_key(w, CFG, None)}.npy"
+        np.testing.assert_array_equal(np.load(entry), extract_file(w, CFG))
+    assert fill_cache(wavs, CFG, cache_dir=cache) == 0
+
+
+def test_dwm_skeletons_come_back_from_the_cache_as_parsed(dwm_dir, tmp_path):
+    cache = tmp_path / "cache"
+    first = load_dwm_sequence(dwm_dir / "DANCE_R_6", CFG, cache_dir=cache)
+    assert len(list(cache.glob("dwm-skeletons-1-*.npz"))) == 1
+    again = load_dwm_sequence(dwm_dir / "DANCE_R_6", CFG, cache_dir=cache)
+    uncached = load_dwm_sequence(dwm_dir / "DANCE_R_6", CFG, cache_dir=False)
+    for seq in (again, uncached):
+        np.testing.assert_array_equal(seq.poses, first.poses)
+        np.testing.assert_array_equal(seq.root, first.root)
+    # a changed file is parsed anew (the key is the file's content)
+    copy = copy_seq(dwm_dir / "DANCE_R_6", tmp_path / "DANCE_R_6")
+    raw = json.loads((copy / "skeletons.json").read_text())
+    raw["center"][0][0] += 100.0  # centimetres
+    (copy / "skeletons.json").write_text(json.dumps(raw))
+    moved = load_dwm_sequence(copy, CFG, cache_dir=cache)
+    assert moved.root[0, 0] == pytest.approx(first.root[0, 0] + 1.0, abs=1e-4)

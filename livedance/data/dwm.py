@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from livedance.data import Sequence, load_each
-from livedance.data.cache import cached_features
+from livedance.data.cache import cached_arrays, cached_features, fill_cache
 from livedance.errors import DataError
 from livedance.features import FeatureConfig
 from livedance.skeleton import DWM23
@@ -37,6 +37,29 @@ def _read_json(path: Path) -> dict:
     return data
 
 
+def _read_skeletons(folder: Path, cache_dir) -> dict[str, np.ndarray] | DataError:
+    """skeletons.json's ``skeletons`` and ``center`` as float32 arrays (cached by content).
+
+    Unreadable JSON raises; a missing or malformed field comes back as the DataError to raise
+    after the audio check (the order of the messages as before the cache).
+    """
+    path = folder / "skeletons.json"
+    if not path.is_file():
+        _read_json(path)  # the "is missing" error
+
+    def parse() -> dict[str, np.ndarray]:
+        skel = _read_json(path)
+        return {"joints": np.asarray(skel["skeletons"], dtype=np.float32),
+                "center": np.asarray(skel["center"], dtype=np.float32)}  # fmt: skip
+
+    try:
+        return cached_arrays(path, "dwm-skeletons-1", parse, cache_dir=cache_dir)
+    except (KeyError, TypeError, ValueError) as err:
+        return DataError(f"{folder}: config.json or skeletons.json lacks a field ({err})")
+    except OSError:
+        return _read_json(path)  # unreadable: the JSON reader's error
+
+
 def load_dwm_sequence(
     folder: str | os.PathLike,
     config: FeatureConfig,
@@ -48,15 +71,16 @@ def load_dwm_sequence(
     if config.fps != DWM_FPS:
         raise DataError(f"Dance-with-Melody motion is {DWM_FPS:g} fps; features are {config.fps:g}")
     cfg = _read_json(folder / "config.json")
-    skel = _read_json(folder / "skeletons.json")
+    skel = _read_skeletons(folder, cache_dir)
     audio = next((folder / n for n in AUDIO_NAMES if (folder / n).is_file()), None)
     if audio is None:
         raise DataError(f"{folder} has no audio file ({', '.join(AUDIO_NAMES)})")
     try:
         start = int(cfg["start_position"])
         end = int(cfg["end_position"])
-        joints = np.asarray(skel["skeletons"], dtype=np.float32)
-        center = np.asarray(skel["center"], dtype=np.float32)
+        if isinstance(skel, DataError):
+            raise skel
+        joints, center = skel["joints"], skel["center"]
     except (KeyError, TypeError, ValueError) as err:
         raise DataError(f"{folder}: config.json or skeletons.json lacks a field ({err})") from None
     if joints.ndim != 3 or joints.shape[1:] != (DWM23.n_joints, 3):
@@ -102,6 +126,9 @@ def load_dwm(
     folders = sorted(p for p in root.glob("DANCE_*") if p.is_dir())
     if not folders and (root / "skeletons.json").is_file():
         folders = [root]
+    if cache_dir is not False and len(folders) > 1:  # a cold cache: extract on every core first
+        audio = [next((f / n for n in AUDIO_NAMES if (f / n).is_file()), None) for f in folders]
+        fill_cache([a for a in audio if a is not None], config, cache_dir=cache_dir or None)
     return load_each(
         folders,
         lambda folder: load_dwm_sequence(folder, config, cache_dir=cache_dir),

@@ -20,6 +20,7 @@ dance is labelled by the summed log-probabilities of its windows. Three measurem
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -38,6 +39,7 @@ SWITCH_SHARE = 0.8  # share of the windows after a switch that must name the new
 _GROUPS = {"feet": ("foot",), "hands": ("arm", "hand"), "head": ("head",)}
 
 
+@functools.lru_cache(maxsize=16)
 def _group_index(skeleton: Skeleton) -> dict[str, np.ndarray]:
     names = list(skeleton.joint_names)
     out = {}
@@ -127,10 +129,16 @@ def fit(
     dances: Sequence[np.ndarray], genres: Sequence[str], skeleton: Skeleton, fps: float
 ) -> GenreClassifier:
     """Train on real dances (T, J, D) labelled by genre; every class weighs the same."""
+    return _fit_windows([windows(d, skeleton, fps)[0] for d in dances], genres, skeleton, fps)
+
+
+def _fit_windows(
+    feats: Sequence[np.ndarray], genres: Sequence[str], skeleton: Skeleton, fps: float
+) -> GenreClassifier:
+    """``fit`` from every dance's window features (``windows``), computed once by the caller."""
     names = sorted(set(genres))
     xs, ys = [], []
-    for d, g in zip(dances, genres):
-        f, _ = windows(d, skeleton, fps)
+    for f, g in zip(feats, genres):
         xs.append(f)
         ys += [names.index(g)] * len(f)
     x = np.concatenate(xs)
@@ -158,12 +166,18 @@ def fit(
 def loso_accuracy(
     dances: Sequence[np.ndarray], genres: Sequence[str], skeleton: Skeleton, fps: float
 ) -> tuple[float, list[str]]:
-    """Leave-one-sequence-out: the share labelled right, and every sequence's label."""
+    """Leave-one-sequence-out: the share labelled right, and every sequence's label.
+
+    Every dance's windows are computed once (not once per fold): what ``fit`` and ``classify``
+    would compute, so the same numbers.
+    """
+    feats = [windows(d, skeleton, fps)[0] for d in dances]
     labels = []
     for i in range(len(dances)):
         rest = [j for j in range(len(dances)) if j != i]
-        clf = fit([dances[j] for j in rest], [genres[j] for j in rest], skeleton, fps)
-        labels.append(clf.classify(dances[i]))
+        clf = _fit_windows([feats[j] for j in rest], [genres[j] for j in rest], skeleton, fps)
+        f = feats[i]
+        labels.append(clf.genres[int(np.argmax(clf.log_proba(f).sum(0)))] if len(f) else "?")
     right = sum(a == b for a, b in zip(labels, genres))
     return right / max(len(dances), 1), labels
 
