@@ -35,11 +35,17 @@ $(STAMP): $(BIN)/python pyproject.toml
 demo: setup
 	$(BIN)/livedance demo
 
+# Two pytest-xdist workers, one test file each at a time (tests/conftest.py groups them, and the
+# files that start an X server together); most slow tests wait on real time (live audio, sound
+# servers), so the other worker's tests run meanwhile. PYTEST_WORKERS=0 runs in one process.
+PYTEST_WORKERS ?= 2
+PYTEST_PAR := $(if $(filter 0,$(PYTEST_WORKERS)),,-n $(PYTEST_WORKERS) --dist loadgroup)
+
 test: setup
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q $(PYTEST_PAR)
 
 test-fast: setup  # everything but the tests marked slow (training, long streams, real consumers)
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q $(PYTEST_PAR) -m "not slow"
 
 lint: setup
 	$(BIN)/ruff check livedance tests benchmarks models

@@ -37,3 +37,21 @@ def gl_ctx():
         pytest.skip(str(err))
     yield ctx
     ctx.release()
+
+
+# --- scheduling (make test runs two pytest-xdist workers, --dist loadgroup) ---------------
+# Files that start an X server share a group: two Xvfb started at once by two workers were seen
+# to take each other's display away. Every other file is a group of its own, so a module's
+# fixtures (a live run serving a dozen checks) are built once, on one worker.
+DISPLAY_FILES = {"test_live.py", "test_render.py"}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Files with slow tests first, so that the long ones (live runs, CLI replays, eval) start
+    early and the short files fill in after them, rather than a long file starting last. The
+    sort is stable: every file stays together, in its own order."""
+    slow_files = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow_files)
+    for item in items:
+        name = item.path.name
+        item.add_marker(pytest.mark.xdist_group("display" if name in DISPLAY_FILES else name))

@@ -265,19 +265,29 @@ def test_fill_cache_extracts_the_missing_files_on_several_cores(tmp_path):
     assert fill_cache(wavs, CFG, cache_dir=cache) == 0
 
 
-def test_dwm_skeletons_come_back_from_the_cache_as_parsed(dwm_dir, tmp_path):
+def test_dwm_skeletons_come_back_from_the_cache_as_parsed(tmp_path):
+    rng = np.random.default_rng(0)
+    folder = tmp_path / "DANCE_W_1"
+    folder.mkdir()
+    write_wav(folder / "audio.wav", music(2.5, 22050), 22050)
+    (folder / "config.json").write_text(json.dumps({"start_position": 2, "end_position": 50}))
+    raw = {
+        "skeletons": rng.normal(0, 30, (50, 23, 3)).tolist(),
+        "center": rng.normal(0, 50, (50, 3)).tolist(),
+    }  # fmt: skip  (centimetres)
+    (folder / "skeletons.json").write_text(json.dumps(raw))
     cache = tmp_path / "cache"
-    first = load_dwm_sequence(dwm_dir / "DANCE_R_6", CFG, cache_dir=cache)
+    first = load_dwm_sequence(folder, CFG, cache_dir=cache)
     assert len(list(cache.glob("dwm-skeletons-1-*.npz"))) == 1
-    again = load_dwm_sequence(dwm_dir / "DANCE_R_6", CFG, cache_dir=cache)
-    uncached = load_dwm_sequence(dwm_dir / "DANCE_R_6", CFG, cache_dir=False)
+    again = load_dwm_sequence(folder, CFG, cache_dir=cache)
+    uncached = load_dwm_sequence(folder, CFG, cache_dir=False)
     for seq in (again, uncached):
         np.testing.assert_array_equal(seq.poses, first.poses)
         np.testing.assert_array_equal(seq.root, first.root)
+    np.testing.assert_allclose(first.root, np.array(raw["center"][:48]) / 100, rtol=1e-6)
     # a changed file is parsed anew (the key is the file's content)
-    copy = copy_seq(dwm_dir / "DANCE_R_6", tmp_path / "DANCE_R_6")
-    raw = json.loads((copy / "skeletons.json").read_text())
-    raw["center"][0][0] += 100.0  # centimetres
-    (copy / "skeletons.json").write_text(json.dumps(raw))
-    moved = load_dwm_sequence(copy, CFG, cache_dir=cache)
+    raw["center"][0][0] += 100.0
+    (folder / "skeletons.json").write_text(json.dumps(raw))
+    moved = load_dwm_sequence(folder, CFG, cache_dir=cache)
     assert moved.root[0, 0] == pytest.approx(first.root[0, 0] + 1.0, abs=1e-4)
+    assert len(list(cache.glob("dwm-skeletons-1-*.npz"))) == 2

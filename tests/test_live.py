@@ -252,10 +252,11 @@ def run_until_signal(args: list[str], env: dict, sig: int, after: float = 2.0):
 
 @pytest.mark.slow
 def test_sigterm_stops_cleanly(mic, tiny_model, tmp_path) -> None:
+    # 2.5 s of audio: on a busy machine the first 2 s may lose a frame or two to skipping
     rc, out, err = run_until_signal(
         ["--headless", "--device", "pulse", "--model", str(tiny_model),
          "--osc", f"127.0.0.1:{free_udp_port()}", "--summary", str(tmp_path / "s.json")],
-        mic.env, signal.SIGTERM,
+        mic.env, signal.SIGTERM, after=2.5,
     )  # fmt: skip
     assert rc == 0, err
     assert "stopped by interrupt" in out and "Traceback" not in err
