@@ -184,6 +184,11 @@ def test_early_stopping_when_validation_does_not_improve() -> None:
     )
     assert res.epochs_run == 3 and res.best_epoch == 1
     assert "early stopping" in res.stopped
+    # while a rollout schedule grows (epochs 1-4 here), patience does not run out
+    grow = tiny_train(epochs=10, lr=1e-30, patience=2, warmup_epochs=0, grow_epochs=4,
+                      chunk_end=16, free_frames_end=4)  # fmt: skip
+    res = train_model(seqs[:2], seqs[2:], mc, grow, DWM23, progress=False)
+    assert res.epochs_run == 6 and "early stopping" in res.stopped
 
 
 def write_wav(path: Path, seconds: float, rate: int = 22050, freq: float = 220.0) -> None:

@@ -402,13 +402,15 @@ def train_model(
         history["seconds"].append(time.perf_counter() - start)
         if bar is not None:
             bar.set_postfix(val=f"{vloss:.4f}")
-        # Early stopping only compares epochs trained the same way (after the warm-up).
+        # Early stopping only compares epochs trained the same way (after the warm-up); while
+        # the rollout schedule grows, the best epoch is kept but patience does not run out.
         score = vloss if not math.isnan(vloss) else history["train"][-1]
+        grown = epoch > cfg.warmup_epochs + cfg.grow_epochs
         if auto or cfg.warmup_epochs >= cfg.epochs:
             if score < best:
                 best, best_epoch, bad = score, epoch, 0
                 best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
-            else:
+            elif grown:
                 bad += 1
                 if bad >= cfg.patience:
                     stopped = f"early stopping after {cfg.patience} epochs without improvement"
