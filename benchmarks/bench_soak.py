@@ -12,25 +12,28 @@ suspend of the sink, the sink unloaded and loaded again 3 s later.
 
 Every timing is on ONE clock, the monotonic clock this process and ``livedance live`` share
 (PortAudio's stream clock is the system's monotonic clock, ``audio.capture``). For each
-``/livedance/frame`` the receiver notes its arrival A (monotonic) and its audio time k / fps.
-Between two faults the audio time line advances with the null sink, which renders on the
-monotonic clock, so ``offset = A - k / fps`` is the frame's latency plus a constant: its
-spread is the latency's spread. The constant changes only where a fault moves the time line
-(audio lost or silence filled in), so it is taken afresh in every clean minute (its smallest
-value there) and the residual drift of the floor is reported. Measures:
+``/livedance/frame`` the receiver notes its arrival A (monotonic) and its audio time k / fps, so
+``offset = A - k / fps`` is the frame's latency plus a constant, plus a steady drift: the audio
+time counts the samples the sound server delivered at their nominal rate, and its sample clock
+runs at its own rate against the monotonic clock (the null sink: about +406 ppm, 0.24 s per 10
+minutes). The drift is measured (the slope of each clean minute's smallest offset, between
+faults) and removed, and the residual drift is reported; the constant changes only where a
+fault moves the time line (audio lost or silence filled in). Measures:
 
-- lateness p50 / p99 per 10 minutes: ``offset`` minus the floor of its minute (how much later
-  than the minute's most punctual frame each frame arrived; the absolute floor, ADC to send, is
-  the live summary's latency p50, a few ms). Fault windows are left out.
+- lateness p50 / p99 per 10 minutes: ``offset`` minus the floor of its clean minute (how much
+  later than the minute's most punctual frame each frame arrived; the absolute floor, ADC to
+  send, is about the live summary's latency p50, a few ms). Fault windows are left out.
 - after each fault, back on time: seconds from the audio returning (SIGCONT sent, the sink
   resumed, the sink loaded again and playing) to the first frame from which one second of
   frames arrives complete (>= 24 frames, consecutive indices) and each within 0.1 s of the
   offset that the show keeps after the fault (the median over 5..35 s after). The shift of that
   offset against the one before the fault is reported too: the audio time the fault cost.
 - the OSC rate of every minute (counted from the first frame), skipped frames outside the fault
-  windows (index jumps seen by the receiver), RSS every 10 s (growth after the first minute,
-  and over the second half: a leak grows steadily, an allocator's warm-up levels off), and the
-  live process's own counters and its ADC-to-send latency (``--summary``, ``/livedance/stats``).
+  windows (index jumps seen by the receiver; a window runs from 0.5 s before the fault to 3 s
+  after the audio returned, or 1 s after the show was back if later), RSS every 10 s in MB
+  (VmRSS; RssAnon, the heap, beside it: growth after the first minute, the part of it in the
+  10-s steps around a fault, and over the second half), and the live process's own counters
+  and its ADC-to-send latency (``--summary``, ``/livedance/stats``).
 
 Targets (issue 14): 0 overflows, 0 skipped outside the faults, RSS growth < 5 MB,
 25 +/- 0.25 frames per second in every minute (fault minutes marked), back within 1 s.
@@ -96,12 +99,16 @@ def stats_values(data: bytes) -> list:
     return []
 
 
-def rss_mb(pid: int) -> float:
+def rss_mb(pid: int) -> tuple[float, float]:
+    """(VmRSS, RssAnon) of ``pid`` in MB: the resident size, and of it the anonymous memory
+    (the heap: what a leak grows; the rest is mapped files, which first use pages in)."""
+    got = {}
     with open(f"/proc/{pid}/status") as f:
         for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
+            key = line.split(":")[0]
+            if key in ("VmRSS", "RssAnon"):
+                got[key] = int(line.split()[1]) * 1024 / 1e6  # kB (KiB) -> MB, as live's
+    return got.get("VmRSS", float("nan")), got.get("RssAnon", float("nan"))
 
 
 def pactl(mic: VirtualMic, *args: str) -> str:
@@ -110,7 +117,10 @@ def pactl(mic: VirtualMic, *args: str) -> str:
 
 
 def inject(name: str, proc: subprocess.Popen, mic: VirtualMic, songs, tmp: Path, left: float):
-    """Run one fault; returns the monotonic time the audio was back."""
+    """Run one fault; returns the monotonic times it started and the audio was back."""
+    if name == "unload":  # the music that goes on after the sink is back, written beforehand
+        write_playlist(songs, tmp / "rest.wav", left + 60)
+    start = time.monotonic()
     if name.startswith("stop"):
         proc.send_signal(signal.SIGSTOP)
         time.sleep(float(name[4:]))
@@ -120,7 +130,6 @@ def inject(name: str, proc: subprocess.Popen, mic: VirtualMic, songs, tmp: Path,
         time.sleep(3)
         pactl(mic, "suspend-sink", "virt", "0")
     else:  # unload: the device disappears, comes back 3 s later, and the music goes on
-        write_playlist(songs, tmp / "rest.wav", left + 60)  # before: the fault lasts 3 s
         mods = pactl(mic, "list", "short", "modules")
         mod = next(ln.split()[0] for ln in mods.splitlines() if "module-null-sink" in ln)
         pactl(mic, "unload-module", mod)
@@ -132,7 +141,7 @@ def inject(name: str, proc: subprocess.Popen, mic: VirtualMic, songs, tmp: Path,
             if pactl(mic, "list", "short", "sink-inputs").strip():
                 break
             time.sleep(0.02)
-    return time.monotonic()
+    return start, time.monotonic()
 
 
 def main() -> None:
@@ -150,7 +159,7 @@ def main() -> None:
     log = FrameLog()
     rx = UdpCollector(keep=log)
     faults: list[tuple[str, float, float]] = []  # (name, start, audio back), monotonic
-    rss: list[tuple[float, float]] = []  # (monotonic, MB)
+    rss: list[tuple[float, float, float]] = []  # (monotonic, VmRSS, RssAnon), MB
     with tempfile.TemporaryDirectory() as tmp, VirtualMic() as mic, Xvfb() as display:
         tmp = Path(tmp)
         playlist = write_playlist(songs, tmp / "soak.wav", seconds + 60)
@@ -174,14 +183,13 @@ def main() -> None:
                 now = time.monotonic() - t0
                 if schedule and now >= schedule[0][0]:
                     _, name = schedule.pop(0)
-                    start = time.monotonic()
-                    back = inject(name, proc, mic, songs, tmp, seconds - now)
+                    start, back = inject(name, proc, mic, songs, tmp, seconds - now)
                     faults.append((name, start, back))
                     print(f"soak: {name} at {start - t0:.1f} s, audio back at {back - t0:.1f} s",
                           file=sys.stderr, flush=True)  # fmt: skip
                 if now >= next_rss:
                     next_rss += 10.0
-                    rss.append((time.monotonic(), rss_mb(proc.pid)))
+                    rss.append((time.monotonic(), *rss_mb(proc.pid)))
                 time.sleep(0.2)
             out, err = proc.communicate()
         finally:
@@ -195,8 +203,9 @@ def main() -> None:
     index = np.frombuffer(log.index, np.int64).copy()
     if args.raw:
         np.savez(args.raw, arrival=arrival - t0, index=index,
-                 rss=np.array(rss) - [t0, 0], faults_t=np.array([(a - t0, b - t0) for _, a, b in faults]),
-                 faults_name=np.array([n for n, _, _ in faults]))  # fmt: skip
+                 rss=np.array(rss) - [t0, 0, 0], faults_t=np.array([(a - t0, b - t0) for _, a, b in faults]),
+                 faults_name=np.array([n for n, _, _ in faults]),
+                 summary=json.dumps(s))  # fmt: skip
     stats = [(t - t0, stats_values(d)) for t, d in log.stats]
     report(
         args,
@@ -204,7 +213,7 @@ def main() -> None:
         arrival - t0,
         index,
         [(n, a - t0, b - t0) for n, a, b in faults],
-        [(t - t0, m) for t, m in rss],
+        [(t - t0, *m) for t, *m in rss],
         stats,
         load_start,
         os.getloadavg(),
@@ -239,14 +248,33 @@ def recovery(arrival, index, offset, fault, windows) -> tuple[float, float, floa
     return float("nan"), shift, silent
 
 
+def minute_floors(arrival, offset, clean, t_first, minutes) -> list[tuple[int, float]]:
+    """(minute, the smallest offset in it) of every minute with over 100 clean frames."""
+    out = []
+    for m in range(minutes + 1):
+        sel = (arrival >= t_first + m * 60) & (arrival < t_first + (m + 1) * 60) & clean
+        if sel.sum() > 100:
+            out.append((m, float(offset[sel].min())))
+    return out
+
+
+def segment_slopes(floors, faults, t_first) -> list[float]:
+    """The slope (s per s) of the minute floors in each stretch between two faults."""
+    edges = [0.0] + [b for _, _, b in faults] + [np.inf]
+    slopes = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        pts = [(m * 60, f) for m, f in floors
+               if m >= 1 and lo < t_first + m * 60 and t_first + (m + 1) * 60 < hi]  # fmt: skip
+        if len(pts) >= 3:
+            tt, ff = np.array(pts).T
+            slopes.append(float(np.polyfit(tt, ff, 1)[0]))
+    return slopes
+
+
 def report(args, s, arrival, index, faults, rss, stats, load_start, load_end) -> None:
     """The table. Times are seconds on the monotonic clock from the start of ``live``."""
-    offset = arrival - index / FPS  # latency + a constant that only a fault moves
+    offset = arrival - index / FPS  # latency + a constant that only a fault moves, + drift
     windows = [(a - FAULT_BEFORE_S, b + FAULT_AFTER_S) for _, a, b in faults]
-    recoveries = [recovery(arrival, index, offset, f, windows) for f in faults]
-    # a fault's window lasts until the show is back (+1 s), when that is later than back + 3 s
-    windows = [(a, max(b, f[2] + r[0] + 1.0) if np.isfinite(r[0]) else b)
-               for (a, b), f, r in zip(windows, faults, recoveries)]  # fmt: skip
 
     def in_fault(t: np.ndarray) -> np.ndarray:
         t = np.asarray(t, float)
@@ -254,28 +282,25 @@ def report(args, s, arrival, index, faults, rss, stats, load_start, load_end) ->
 
     t_first = arrival[0]
     minutes = int((arrival[-1] - t_first) // 60)
-    # the floor of the offset in each clean minute: the minute's most punctual frame
+    # The audio-time line counts the samples the virtual microphone delivered at their nominal
+    # rate; the sound server's sample clock runs at its own steady rate against the monotonic
+    # clock. Measure that rate (the slope of the minute floors between faults) and remove it.
+    slopes = segment_slopes(minute_floors(arrival, offset, ~in_fault(arrival), t_first, minutes),
+                            faults, t_first)  # fmt: skip
+    rate = float(np.median(slopes)) if slopes else 0.0
+    offset = offset - rate * (arrival - t_first)
+    recoveries = [recovery(arrival, index, offset, f, windows) for f in faults]
+    # a fault's window lasts until the show is back (+1 s), when that is later than back + 3 s
+    windows = [(a, max(b, f[2] + r[0] + 1.0) if np.isfinite(r[0]) else b)
+               for (a, b), f, r in zip(windows, faults, recoveries)]  # fmt: skip
+    clean = ~in_fault(arrival)
+    # lateness: the offset minus the floor of its clean minute (its most punctual frame)
+    floors = minute_floors(arrival, offset, clean, t_first, minutes)
     lateness = np.full(len(arrival), np.nan)
-    floors = []  # (minute, floor)
-    for m in range(minutes + 1):
-        sel = (arrival >= t_first + m * 60) & (arrival < t_first + (m + 1) * 60)
-        sel &= ~in_fault(arrival)
-        if sel.sum() > 100:
-            floor = offset[sel].min()
-            lateness[sel] = offset[sel] - floor
-            floors.append((m, floor))
-    # residual drift of the floor between faults (ms per 10 minutes), minute 1 on
-    seg_edges = [0.0] + [b for _, _, b in faults] + [np.inf]
-    drifts = []
-    for lo, hi in zip(seg_edges[:-1], seg_edges[1:]):
-        pts = [
-            (m, f)
-            for m, f in floors
-            if m >= 1 and lo < t_first + m * 60 and t_first + (m + 1) * 60 < hi
-        ]
-        if len(pts) >= 3:
-            mm, ff = np.array(pts).T
-            drifts.append(np.polyfit(mm, ff, 1)[0] * 10 * 1e3)
+    for m, floor in floors:
+        sel = (arrival >= t_first + m * 60) & (arrival < t_first + (m + 1) * 60) & clean
+        lateness[sel] = offset[sel] - floor
+    drifts = [d * 600 * 1e3 for d in segment_slopes(floors, faults, t_first)]  # ms per 10 min
     # skipped frames the receiver saw (index jumps), inside and outside the fault windows
     jump = np.diff(index) - 1
     at = arrival[1:]
@@ -284,11 +309,22 @@ def report(args, s, arrival, index, faults, rss, stats, load_start, load_end) ->
     backwards = int((jump < -1).sum())
     st = s["stats"]
     rss_arr = np.array(rss)
-    half = rss_arr[:, 0].max() / 2
-    after_1min = rss_arr[rss_arr[:, 0] >= 60, 1]
-    growth = float(after_1min[-1] - after_1min[0]) if len(after_1min) > 1 else float("nan")
-    second_half = rss_arr[rss_arr[:, 0] >= half, 1]
-    growth_half = float(second_half[-1] - second_half[0]) if len(second_half) > 1 else float("nan")
+    rss_arr = rss_arr[rss_arr[:, 0] >= 60]  # after the first minute (loading, warm-up)
+
+    def grown(col: int, rows: np.ndarray) -> float:
+        return float(rows[-1, col] - rows[0, col]) if len(rows) > 1 else float("nan")
+
+    growth = grown(1, rss_arr)
+    second_half = rss_arr[rss_arr[:, 0] >= rss_arr[:, 0].max() / 2]
+    growth_half = grown(1, second_half)
+    anon = "n/a"  # a --raw file of an older run has VmRSS only
+    if rss_arr.shape[1] > 2:
+        anon = f"{grown(2, rss_arr):.1f} / {grown(2, second_half):.1f}"
+    # the growth in the 10-s steps that overlap a fault (its start .. 30 s after the audio back)
+    step = np.diff(rss_arr[:, 1])
+    near = np.array([any(t0 < b + 30 and t1 > a - FAULT_BEFORE_S for _, a, b in faults)
+                     for t0, t1 in zip(rss_arr[:-1, 0], rss_arr[1:, 0])], bool)  # fmt: skip
+    at_faults = float(step[near].sum()) if len(step) else float("nan")
     rows = [
         ("minutes of audio (live's audio time)", f"{st['audio_time'] / 60:.1f}", ""),
         ("input overflows", str(st["overflows"]), "0"),
@@ -300,7 +336,10 @@ def report(args, s, arrival, index, faults, rss, stats, load_start, load_end) ->
         ("OSC send errors per target", ", ".join(f"{n}" for _, n in st["target_errors"]),
          "0, >0"),
         ("RSS growth after the first minute (MB)", f"{growth:.1f}", "< 5"),
-        (f"RSS growth over the second half, {half / 60:.0f} min on (MB)", f"{growth_half:.1f}", ""),
+        ("  of it within 30 s of a fault / elsewhere (MB)",
+         f"{at_faults:.1f} / {growth - at_faults:.1f}", ""),
+        ("RSS growth over the second half (MB)", f"{growth_half:.1f}", ""),
+        ("RssAnon (heap) growth after the first minute / over the second half (MB)", anon, ""),
     ]  # fmt: skip
     if backwards:
         rows.append(("index went backwards (times)", str(backwards), "0"))
@@ -328,8 +367,10 @@ def report(args, s, arrival, index, faults, rss, stats, load_start, load_end) ->
             p50, p99 = np.percentile(lateness[sel], [50, 99]) * 1e3
             rows.append((f"lateness p50 / p99, minutes {m0}-{min(m0 + 10, minutes)} (ms)",
                          f"{p50:.1f} / {p99:.1f}", ""))  # fmt: skip
+    rows.append(("audio-time line against the monotonic clock (ppm, removed below)",
+                 f"{-rate * 1e6:+.0f}", ""))  # fmt: skip
     if drifts:
-        rows.append(("drift of the offset floor between faults (ms per 10 min)",
+        rows.append(("residual drift of the floor between faults (ms per 10 min)",
                      ", ".join(f"{d:+.1f}" for d in drifts), ""))  # fmt: skip
     for (name, start, back), (back_s, shift, silent) in zip(faults, recoveries):
         rows.append(
@@ -359,9 +400,11 @@ def report(args, s, arrival, index, faults, rss, stats, load_start, load_end) ->
         print(f"{name:<{w}}  {value:>16}  {target:>12}")
     print("frames per second in each minute (* = a fault in that minute): "
           + " ".join(f"{r:.2f}{'*' if f else ''}" for _, r, f in rates))  # fmt: skip
-    print("RSS (MB) at minutes 1, 10, 20 ...: " + " ".join(
-        f"{m}:{rss_arr[np.argmin(np.abs(rss_arr[:, 0] - m * 60)), 1]:.1f}"
-        for m in [1, *range(10, int(rss_arr[:, 0].max() // 60) + 1, 10)]))  # fmt: skip
+    anon = rss_arr.shape[1] > 2
+    print("RSS (MB, VmRSS" + (" / RssAnon" if anon else "") + ") at minutes 1, 10, 20 ...: "
+          + " ".join(f"{m}:" + "/".join(f"{v:.1f}" for v in rss_arr[i, 1:])
+                     for m in [1, *range(10, int(rss_arr[:, 0].max() // 60) + 1, 10)]
+                     for i in [int(np.argmin(np.abs(rss_arr[:, 0] - m * 60)))]))  # fmt: skip
 
 
 if __name__ == "__main__":

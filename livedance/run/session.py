@@ -69,6 +69,7 @@ NO_AUDIO_S = 5.0  # seconds without a block (the process running) before the dev
 STALL_S = 1.0  # a worker loop turn this much longer than its wait: the process was not running
 STALE_FACTOR = 4  # a live frame older than this many max_lag is skipped, newer audio or not
 CLOCK_GAP_S = 0.25  # a block this much later on the stream clock than its position: a gap
+GAP_PIECE = 4096  # samples of silence fed at a time for a gap (bounded memory)
 MAX_WINDOW_PERIOD = 1 / 60  # the window loop never draws faster than 60 Hz
 START_GRACE_S = 10.0  # extra time the first block may take (sound servers start slowly)
 
@@ -394,22 +395,28 @@ class Session:
         if pos > self._expected:  # audio was lost: keep audio time with silence
             gap = pos - self._expected
             self.gap_samples += gap
-            silence = np.zeros((gap, block.samples.shape[1]), np.float32)
             gap_adc = adc - gap / rate
-            self._feed(silence, _Anchor(self._expected, gap_adc, arrival))
+            # In pieces: a long gap (a suspended source, a device away) allocates nothing in
+            # proportion to its length, which would stay with the allocator for good.
+            silence = np.zeros((min(gap, GAP_PIECE), block.samples.shape[1]), np.float32)
+            for at in range(0, gap, GAP_PIECE):
+                anchor = _Anchor(self._expected + at, gap_adc + at / rate, arrival)
+                self._feed(silence[: min(GAP_PIECE, gap - at)], anchor, more=at + GAP_PIECE < gap)
         anchor = _Anchor(pos, adc, arrival)
         self._last_anchor = anchor
         self._feed(block.samples, anchor)
         self._expected = pos + len(block.samples)
 
-    def _feed(self, samples: np.ndarray, anchor: _Anchor) -> None:
+    def _feed(self, samples: np.ndarray, anchor: _Anchor, *, more: bool = False) -> None:
+        """Features of ``samples`` and a frame for each; ``more``: samples of the same batch
+        follow (the pieces of a gap), so its last frame is not the newest audio."""
         self._anchors.append(anchor)
         feats = self.extractor.push(samples * self.gain if self.gain != 1.0 else samples)
         first = self.extractor.frames - len(feats)
         for i, feat in enumerate(feats):
             if self.done or self.stopping.is_set():
                 return
-            self._frame(first + i, feat, i < len(feats) - 1)
+            self._frame(first + i, feat, more or i < len(feats) - 1)
 
     def _locate(self, sample: int) -> tuple[float, float]:
         """(ADC time, arrival time) of input sample ``sample``."""
