@@ -71,6 +71,14 @@ def wait_first_frame(rx: UdpCollector, timeout: float = 60) -> float:
     return time.monotonic()
 
 
+def steady_offset(frames: list[tuple[float, int, float]]) -> float:
+    """Arrival minus audio time (t - k / fps) of the most timely frame in the second before the
+    first fault (1-2 s after the first frame): the stream's own latency, after the sound
+    server's start-up backlog (which a starved start can make seconds long) has been played."""
+    t0 = frames[0][0]
+    return min(t - k / FPS for t, k, _ in frames if t0 + 1.0 < t < t0 + 2.0)
+
+
 @pytest.fixture(scope="module")
 def faulty_run(mic, model, song, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("faults")
@@ -135,17 +143,16 @@ def test_after_a_stall_the_backlog_is_dropped_not_burst(faulty_run):
         assert burst <= 12, f"{burst} frames within 0.3 s after {name}"  # was 58
         after = [(t, k, a) for t, k, a in frames if t > end + 0.5][:5]
         # resumed at the present: the frames sent then are of audio recorded just now
-        k0 = frames[0][1]
-        t0 = frames[0][0]
-        lag = [(t - t0) - (k - k0) / FPS for t, k, _ in after]
+        ref = steady_offset(frames)
+        lag = [(t - k / FPS) - ref for t, k, _ in after]
         assert max(abs(v) for v in lag) < 0.5, lag
 
 
 @pytest.mark.slow
 def test_audio_time_keeps_up_with_the_clock_through_a_suspended_source(faulty_run):
     frames = faulty_run["rx"].frames()
-    (t0, k0, _), (t1, k1, _) = frames[0], frames[-1]
-    assert abs((t1 - t0) - (k1 - k0) / FPS) < 0.6  # no audio time lost to the gaps
+    t1, k1, _ = frames[-1]
+    assert abs((t1 - k1 / FPS) - steady_offset(frames)) < 0.6  # no audio time lost to the gaps
     assert faulty_run["summary"]["stats"]["gap_s"] > 2.5
 
 
