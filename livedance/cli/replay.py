@@ -77,7 +77,7 @@ def _replay_batch(args: argparse.Namespace, songs) -> int:
     if not out_dir.is_dir():
         raise OutputError(f"output directory {out_dir} does not exist")
     model = args.model or DEFAULT_MODEL
-    load_checkpoint(model)  # an unusable model is one error, not one per song
+    load_checkpoint(model, reader="numpy")  # an unusable model is one error, not one per song
     items = replay_many(
         songs, model, out_dir, fmt=args.format or "npz", videos=args.videos,
         size=even_size(args.size), seed=args.seed, temperature=args.temperature, start=args.start, duration=args.duration,
