@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import pytest
@@ -55,3 +56,14 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         name = item.path.name
         item.add_marker(pytest.mark.xdist_group("display" if name in DISPLAY_FILES else name))
+
+
+# --- torch (every test that uses it) ----------------------------------------------------------
+def pytest_runtest_setup(item):
+    """PyTorch on one thread, as the ``Dancer`` and training run it: on two cores shared with
+    the other worker, torch's default of one thread per core made the small models of the tests
+    10-40x slower (its threads wait on each other). Torch is imported by the test modules
+    themselves, if at all; this imports nothing."""
+    torch = sys.modules.get("torch")
+    if torch is not None and torch.get_num_threads() != 1:
+        torch.set_num_threads(1)

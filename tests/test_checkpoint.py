@@ -162,6 +162,7 @@ def test_dancer_step_equals_generate_in_skeleton_units(
 def test_dancer_uses_one_thread_and_no_autograd(tmp_path: Path) -> None:
     before = torch.get_num_threads()
     try:
+        torch.set_num_threads(2)  # conftest runs tests on one thread: the Dancer must set it
         dancer = load_dancer(make_checkpoint(tmp_path / "m.pt"), fast=False)
         assert torch.get_num_threads() == 1
         assert not any(p.requires_grad for p in dancer.model.parameters())
