@@ -112,6 +112,18 @@ def test_the_torch_free_reader_refuses_other_objects(tmp_path: Path) -> None:
         load_checkpoint(tmp_path / "evil.pt", reader="torch")
 
 
+def test_a_type_the_torch_free_reader_does_not_know_goes_to_torch_load(tmp_path: Path) -> None:
+    from livedance.model import torchzip
+
+    raw = torch.load(make_checkpoint(tmp_path / "good.pt"), weights_only=True)
+    raw["training"]["shape"] = torch.Size([2, 3])  # weights_only allows it; torchzip does not
+    torch.save(raw, tmp_path / "size.pt")
+    with pytest.raises(torchzip.RefusedGlobal, match="torch.Size"):
+        torchzip.load(tmp_path / "size.pt")
+    ck = load_checkpoint(tmp_path / "size.pt", reader="numpy")
+    assert ck.training["shape"] == (2, 3) and ck.arch == "lstm-sa"
+
+
 def test_the_torch_free_reader_checks_the_weight_shapes(tmp_path: Path) -> None:
     def wrong_shape(raw: dict) -> None:
         raw["state_dict"]["head.bias"] = torch.zeros(5)

@@ -18,7 +18,8 @@ A checkpoint is a plain dict of tensors and Python values, so it loads with
 
 Two readers give the same arrays (tested): ``torch.load`` (``reader="torch"``, training and
 evaluation) and ``livedance.model.torchzip`` (``reader="numpy"``, what ``load_dancer`` uses), which
-needs no torch, so that ``live`` starts without importing it. A checkpoint read without torch
+needs no torch, so that ``live`` starts without importing it (a file holding a type that reader
+does not know goes to ``torch.load``'s safe loader instead). A checkpoint read without torch
 builds its ``DanceModel`` only when ``Checkpoint.model`` is asked for.
 """
 
@@ -207,7 +208,10 @@ def _read(path: Path, reader: str = "torch") -> dict:
         if reader == "numpy":
             from livedance.model import torchzip
 
-            ckpt = torchzip.load(path)
+            try:
+                ckpt = torchzip.load(path)
+            except torchzip.RefusedGlobal:  # a type this reader does not know: torch's safe
+                ckpt = _torch_load(path)  # loader decides (and refuses what it does not allow)
         else:
             ckpt = _torch_load(path)
     except (

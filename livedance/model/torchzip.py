@@ -36,6 +36,10 @@ STORAGE_DTYPES: dict[str, str] = {
 }
 
 
+class RefusedGlobal(pickle.UnpicklingError):
+    """The pickle names a global this reader does not resolve (``torch.load`` may know it)."""
+
+
 class TorchVersion(str):
     """torch's version string (a ``str`` subclass some checkpoints hold); read as a str."""
 
@@ -93,7 +97,7 @@ class _Unpickler(pickle.Unpickler):
         try:
             return _GLOBALS[(module, name)]
         except KeyError:
-            raise pickle.UnpicklingError(f"{module}.{name} is not allowed here") from None
+            raise RefusedGlobal(f"{module}.{name} is not allowed here") from None
 
     def persistent_load(self, pid):
         if not (isinstance(pid, tuple) and len(pid) == 5 and pid[0] == "storage"):
@@ -116,7 +120,9 @@ def load(path: str | os.PathLike) -> object:
     """The object ``torch.save`` wrote to ``path``, every tensor a numpy array.
 
     Raises:
-        pickle.UnpicklingError: a global other than tensors, storages and plain containers.
+        RefusedGlobal: a global other than tensors, storages and plain containers (an
+            ``UnpicklingError``).
+        pickle.UnpicklingError: a malformed pickle.
         zipfile.BadZipFile, KeyError, EOFError, ValueError: not such an archive, or truncated.
     """
     with zipfile.ZipFile(path) as archive:
@@ -146,4 +152,4 @@ def _plain(obj: object) -> object:
     return obj
 
 
-__all__ = ["STORAGE_DTYPES", "load"]
+__all__ = ["STORAGE_DTYPES", "RefusedGlobal", "load"]
