@@ -152,7 +152,9 @@ def test_after_a_stall_the_backlog_is_dropped_not_burst(faulty_run):
 def test_audio_time_keeps_up_with_the_clock_through_a_suspended_source(faulty_run):
     frames = faulty_run["rx"].frames()
     t1, k1, _ = frames[-1]
-    assert abs((t1 - k1 / FPS) - steady_offset(frames)) < 0.6  # no audio time lost to the gaps
+    # no audio time lost to the gaps: an unfilled gap loses its 2.5-3 s; a starved process
+    # (two test workers on two shared cores) was seen 0.7 s behind at the end
+    assert abs((t1 - k1 / FPS) - steady_offset(frames)) < 1.0
     assert faulty_run["summary"]["stats"]["gap_s"] > 2.5
 
 
