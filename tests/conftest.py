@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -59,11 +60,33 @@ def pytest_collection_modifyitems(config, items):
 
 
 # --- torch (every test that uses it) ----------------------------------------------------------
+# Files whose tests measure real time (live and played streams, their pacing and recovery). Under
+# pytest-xdist every other test runs at a lower CPU priority (nice 5), so that the worker
+# busy with training or evaluation does not starve the live processes of the other one (a
+# play test's frame gaps and a fault run's clock were seen off by that). Only where the nice
+# value can be put back (root), and only with workers: a single process keeps its priority.
+REALTIME_FILES = {"test_live.py", "test_faults.py", "test_play.py", "test_gate.py",
+                  "test_vmc.py", "test_osc.py", "test_capture.py", "test_control.py",
+                  "test_cli.py"}  # fmt: skip
+BACKGROUND_NICE = 5
+_renice = (
+    bool(os.environ.get("PYTEST_XDIST_WORKER")) and hasattr(os, "geteuid") and os.geteuid() == 0
+)
+
+
+@pytest.hookimpl(tryfirst=True)
 def pytest_runtest_setup(item):
     """PyTorch on one thread, as the ``Dancer`` and training run it: on two cores shared with
     the other worker, torch's default of one thread per core made the small models of the tests
     10-40x slower (its threads wait on each other). Torch is imported by the test modules
-    themselves, if at all; this imports nothing."""
+    themselves, if at all; this imports nothing. Then the priority (``REALTIME_FILES``)."""
     torch = sys.modules.get("torch")
     if torch is not None and torch.get_num_threads() != 1:
         torch.set_num_threads(1)
+    if _renice:
+        want = 0 if item.path.name in REALTIME_FILES else BACKGROUND_NICE
+        try:
+            if os.getpriority(os.PRIO_PROCESS, 0) != want:
+                os.setpriority(os.PRIO_PROCESS, 0, want)
+        except OSError:
+            pass
