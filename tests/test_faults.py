@@ -4,7 +4,11 @@ The schedule (seconds after the first OSC frame): a 2-s SIGSTOP, a 6-s SIGSTOP (
 5 s that used to end the show as a lost device), a 3-s suspend of the sound server's sink, the
 sink unloaded (the device goes away) and loaded again, then SIGHUP. Two OSC targets, one of
 them absent. A second, short run without ``--reconnect`` shows the device loss ending the show
-with one error line and the summary.
+with one error line and the summary. A third has every reopen attempt slow (the test hook
+``LIVEDANCE_TEST_REOPEN_DELAY_S``: PortAudio held shut down for 1.5 s, as a slow
+re-initialisation does on a loaded machine): the held poses go on at the frame rate through the
+attempts and the sound server's start of the new stream, and SIGTERM during an attempt in flight
+ends the show at once, cleanly.
 """
 
 from __future__ import annotations
@@ -20,7 +24,10 @@ import pytest
 from helpers import REPO, UdpCollector, free_udp_port, tiny_checkpoint
 from pulse import VirtualMic, missing_tools
 
+from livedance.audio.capture import REOPEN_DELAY_ENV
+
 FPS = 25.0
+SLOW_REOPEN_S = 1.5  # each reopen attempt of the slow-reopen run (the test hook)
 
 
 @pytest.fixture(scope="module")
@@ -54,13 +61,21 @@ def load_sink(mic: VirtualMic, song) -> None:
     mic.play([song], loop=True)
 
 
-def start_live(mic, model, tmp_path, port: int, *extra: str) -> subprocess.Popen:
+def start_live(mic, model, tmp_path, port: int, *extra: str, env=None) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "livedance", "live", "--headless", "--quiet", "--input", "pulse",
          "--model", str(model), "--osc", f"127.0.0.1:{port}", "--osc", f"127.0.0.1:{free_udp_port()}",
          "--summary", str(tmp_path / "summary.json"), *extra],
-        cwd=REPO, env=mic.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        cwd=REPO, env=env or mic.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
+
+
+def sink_playing(mic: VirtualMic) -> None:
+    """Wait until the player's stream plays into the sink: the audio is back from then."""
+    for _ in range(250):
+        if pactl(mic, "list", "short", "sink-inputs").strip():
+            return
+        time.sleep(0.02)
 
 
 def wait_first_frame(rx: UdpCollector, timeout: float = 60) -> float:
@@ -197,3 +212,99 @@ def test_without_reconnect_a_lost_device_ends_with_one_line_and_the_summary(
     assert len(lines) == 1 and "'pulse'" in lines[0] and "Expression" not in err
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["stopped_by"] == "error" and s["error"] and "frames sent" in out
+
+
+@pytest.fixture(scope="module")
+def slow_reopen_run(mic, model, song, tmp_path_factory):
+    """The sink away 2 s and back with every reopen attempt 1.5 s slow; 6 s later away again,
+    and SIGTERM 1 s into that outage (the first attempt in flight)."""
+    tmp = tmp_path_factory.mktemp("slow")
+    mic.play([song], loop=True)
+    time.sleep(0.5)
+    rx = UdpCollector()
+    proc = start_live(
+        mic, model, tmp, rx.port, env={**mic.env, REOPEN_DELAY_ENV: str(SLOW_REOPEN_S)}
+    )
+    marks = {}
+    try:
+        wait_first_frame(rx)
+        time.sleep(2.0)
+        marks["unload"] = time.monotonic()
+        unload_sink(mic)
+        time.sleep(2.0)
+        load_sink(mic, song)
+        sink_playing(mic)
+        marks["reload"] = time.monotonic()
+        time.sleep(6.0)
+        marks["unload2"] = time.monotonic()
+        unload_sink(mic)
+        time.sleep(1.0)
+        marks["term"] = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+        marks["exit"] = time.monotonic()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        time.sleep(0.2)
+        rx.close()
+        load_sink(mic, song)
+    summary = json.loads((tmp / "summary.json").read_text())
+    return {"proc": proc, "out": out, "err": err, "rx": rx, "marks": marks, "summary": summary}
+
+
+@pytest.mark.slow
+def test_held_poses_go_on_at_the_frame_rate_while_a_reopen_is_slow(slow_reopen_run):
+    r, m = slow_reopen_run, slow_reopen_run["marks"]
+    frames = r["rx"].frames()
+    arrivals = np.array([t for t, _, _ in frames])
+    # From the loss to the next loss: held poses through the slow attempts (each 1.5 s with
+    # PortAudio down; on the worker they left no pose for that long) and the new stream's
+    # start, then the show. No hole over 0.3 s, about 25 a second in every second.
+    span = arrivals[(arrivals > m["unload"] + 0.5) & (arrivals < m["unload2"])]
+    assert np.diff(span).max() < 0.3, np.diff(span).max()
+    for t in np.arange(m["unload"] + 0.5, m["unload2"] - 1.0, 1.0):
+        n = int(((span >= t) & (span < t + 1.0)).sum())
+        assert 20 <= n <= 30, (t - m["unload"], n)
+    index = np.array([k for _, k, _ in frames])
+    assert (np.diff(index[(arrivals > m["unload"]) & (arrivals < m["unload2"])]) >= 0).all()
+    # during the second outage, until SIGTERM, with the first attempt in flight
+    away = arrivals[(arrivals > m["unload2"] + 0.5) & (arrivals < m["term"])]
+    assert len(away) >= 10 and np.diff(away).max() < 0.3
+
+
+@pytest.mark.slow
+def test_frames_are_on_time_again_soon_after_the_sink_returns(slow_reopen_run):
+    r, m = slow_reopen_run, slow_reopen_run["marks"]
+    frames = r["rx"].frames()
+    ref = steady_offset(frames)
+    # The first second of frames (25, consecutive) each within 0.1 s of the offset the show
+    # keeps afterwards (the measure of benchmarks/bench_soak.py), counted from the sink's return.
+    after = [(t, k) for t, k, _ in frames if m["reload"] < t < m["unload2"]]
+    keep = float(np.median([t - k / FPS for t, k in after if t > m["reload"] + 4.0]))
+    back = None
+    for i in range(len(after) - 25):
+        run = after[i : i + 25]
+        if all(b[1] - a[1] == 1 for a, b in zip(run, run[1:])) and all(
+            abs(t - k / FPS - keep) < 0.1 for t, k in run
+        ):
+            back = run[0][0] - m["reload"]
+            break
+    assert back is not None
+    # The attempt that finds the sink takes 1.5 s (the hook), the sound server's new stream
+    # about 2 s to deliver current audio: the show is back within 5 s of the sink's return.
+    assert back < 5.0, back
+    assert abs(keep - ref) < 0.8  # audio time kept with the clock (to the new stream's start)
+
+
+@pytest.mark.slow
+def test_sigterm_during_a_reopen_in_flight_ends_the_show_cleanly(slow_reopen_run):
+    r, m = slow_reopen_run, slow_reopen_run["marks"]
+    assert r["proc"].returncode == 0, r["err"]
+    assert m["exit"] - m["term"] < 1.5 + SLOW_REOPEN_S + 2.0  # waits for the attempt, no hang
+    s = r["summary"]
+    assert s["stopped_by"] == "interrupt" and s["stats"]["outages"] == 2
+    assert "Traceback" not in r["err"] and "Expression" not in r["err"]
+    warnings = [ln for ln in r["err"].splitlines() if ln.startswith("livedance: warning:")]
+    assert sum("holding the last pose" in w for w in warnings) == 2
+    assert sum("is back" in w for w in warnings) == 1

@@ -9,6 +9,10 @@ Drop policy: when the queue is full (the consumer stalled for longer than the qu
 carries the index of its first sample since the stream started, so the consumer sees the gap and
 can keep audio time aligned (``livedance.live`` fills it with silence).
 
+Reconnecting (``Capture.reopen``) runs on a thread of the session's own (``run.session``), while
+the worker goes on sending held poses; a lock keeps one stream open at a time, so a ``close`` on
+the way out waits for an attempt in flight (bounded by ``CLOSE_WAIT_S``) instead of racing it.
+
 Devices are chosen with ``livedance.devices`` (the same rules as ``livedance devices``).
 ``sounddevice`` (and so PortAudio) is imported on first use, not with this module: the audio
 server's environment (``PULSE_SERVER``, ``XDG_RUNTIME_DIR``) is read when PortAudio starts.
@@ -18,13 +22,21 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import os
 import queue
+import threading
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from livedance.audio.devices import import_sounddevice, resolve_input_device
 from livedance.errors import DeviceError
+
+CLOSE_WAIT_S = 10.0  # close() waits this long for a reopen in flight, then leaves it to close
+# Test hook (tests/test_faults.py): seconds every reopen attempt spends with PortAudio shut down,
+# as a slow re-initialisation does on a loaded machine (ALSA probing its devices). 0: none.
+REOPEN_DELAY_ENV = "LIVEDANCE_TEST_REOPEN_DELAY_S"
 
 
 @dataclass(frozen=True)
@@ -123,6 +135,9 @@ class Capture(BlockQueue):
         self.blocks = 0  # blocks delivered by the callback
         self._pos = 0
         self._settings = {"blocksize": blocksize, "latency": latency}
+        self._want_realtime = realtime
+        self._lock = threading.Lock()  # one stream at a time: reopen (another thread) vs close
+        self._closed = False
         try:
             self._stream = self._open_stream(sd, self.device)
         except (sd.PortAudioError, ValueError) as err:
@@ -164,33 +179,71 @@ class Capture(BlockQueue):
         """After the device went away: open and start a device of the same name, if it is back.
 
         PortAudio lists devices once, so it is restarted first (this process records from one
-        device only). Block positions go on counting; the stream clock is the system's
-        monotonic clock for every stream, so the time away shows as a gap in ``adc_time``.
-        Returns whether the device is recording again.
+        device only). Block positions go on counting; the time away shows as a gap in
+        ``adc_time`` (the stream clock goes on across streams). Returns whether the device is
+        recording again. Safe to call from a thread other than the one that reads blocks and
+        the one that closes: the swap of streams and ``close`` hold one lock; after ``close``
+        it opens nothing. The caller must not use the stream (``now``, ``alive``) meanwhile.
         """
         sd = import_sounddevice()
-        with contextlib.suppress(Exception):
-            self._stream.abort()
-            self._stream.close()
-        try:
-            sd._terminate()
-            sd._initialize()
-            device = resolve_input_device(self.device.name)
-            self._stream = self._open_stream(sd, device)
-            self._stream.start()
-        except (DeviceError, sd.PortAudioError, ValueError, OSError):
-            return False
-        self.device = device
-        return True
+        with self._lock:
+            if self._closed:
+                return False
+            with contextlib.suppress(Exception):
+                self._stream.abort()
+                self._stream.close()
+            try:
+                sd._terminate()
+                delay = float(os.environ.get(REOPEN_DELAY_ENV) or 0.0)
+                if delay > 0:  # the test hook: a slow re-initialisation
+                    time.sleep(delay)
+                sd._initialize()
+                device = resolve_input_device(self.device.name)
+                stream = self._open_stream(sd, device)
+            except (DeviceError, sd.PortAudioError, ValueError, OSError):
+                return False
+            try:
+                stream.start()
+            except (sd.PortAudioError, OSError):
+                with contextlib.suppress(Exception):
+                    stream.close()
+                return False
+            self._stream = stream
+            self.device = device
+            self.latency = float(stream.latency)
+            self.realtime = self._want_realtime and _alsa_realtime(sd, stream, device.hostapi)
+            if self._closed:  # close() gave up waiting for this attempt: close what it opened
+                self._close_stream()
+                return False
+            return True
 
     def now(self) -> float:
         """The stream clock (the clock of ``Block.adc_time``), in seconds."""
         return float(self._stream.time)
 
     def close(self) -> None:
-        """Stop and close the stream (idempotent); blocks still queued can be read."""
-        if not self._stream.closed:
+        """Stop and close the stream (idempotent); blocks still queued can be read.
+
+        A reopen in flight on another thread is waited for (up to ``CLOSE_WAIT_S``); past that,
+        the attempt closes whatever it opens itself.
+        """
+        self._closed = True
+        if not self._lock.acquire(timeout=CLOSE_WAIT_S):
+            return
+        try:
+            self._close_stream()
+        finally:
+            self._lock.release()
+
+    def _close_stream(self) -> None:
+        if self._stream.closed:
+            return
+        try:
             self._stream.stop()
+        except Exception:  # a stream PortAudio already gave up on (the device gone)
+            with contextlib.suppress(Exception):
+                self._stream.abort()
+        with contextlib.suppress(Exception):
             self._stream.close()
 
     def __enter__(self) -> Capture:

@@ -27,6 +27,11 @@ Threads and queues:
 - The worker and PortAudio's callback thread ask for real-time (SCHED_FIFO) scheduling where the
   system allows it (``--no-realtime`` to keep normal priority): a busy machine then delays the
   poses less. Both threads sleep most of every 40 ms frame.
+- A lost input device (``reconnect``): the worker keeps sending the last pose at the frame rate
+  while a reconnect thread (``livedance-reconnect``, normal priority) tries ``reopen()`` once a
+  second; the new stream is handed over when an attempt succeeds, and the held poses go on until
+  the first fresh pose (a sound server's new stream takes a while to deliver current audio).
+  Only that thread touches the stream meanwhile; ``Capture.close`` waits for an attempt in flight.
 - The main thread draws the window at its own refresh rate (interpolating between the last two
   poses), prints the status line once a second and stops everything on Ctrl-C, window close,
   SIGTERM or the end of ``--duration``: stream closed, worker joined, sinks closed.
@@ -72,6 +77,7 @@ CLOCK_GAP_S = 0.25  # a block this much later on the stream clock than its posit
 GAP_PIECE = 4096  # samples of silence fed at a time for a gap (bounded memory)
 MAX_WINDOW_PERIOD = 1 / 60  # the window loop never draws faster than 60 Hz
 START_GRACE_S = 10.0  # extra time the first block may take (sound servers start slowly)
+RECONNECT_S = 1.0  # a lost device: a reopen attempt once a second (on the reconnect thread)
 
 
 # -- what a session is made of ----------------------------------------------------------------
@@ -167,6 +173,13 @@ def _realtime_priority(priority: int = 10) -> bool:
     return True
 
 
+def _normal_priority() -> None:
+    """Back to normal (SCHED_OTHER) scheduling for the calling thread, where it had more."""
+    if hasattr(os, "sched_setscheduler"):
+        with contextlib.suppress(OSError, ValueError):
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
 @dataclass
 class _Anchor:
     pos: int  # first input sample of the block
@@ -232,6 +245,7 @@ class Session:
         self.stopping = threading.Event()
         self._finished = threading.Event()
         self._thread: threading.Thread | None = None
+        self._reconnector: threading.Thread | None = None  # reopens a lost device (_reconnect)
         self.error: BaseException | None = None
         self._want_realtime = realtime
         self.hooks = list(hooks)  # per-pose hooks (run.hooks): gate, grounding, smoothing, audio
@@ -296,7 +310,14 @@ class Session:
         self.stopping.set()
         if self._thread is not None:
             self._thread.join(timeout=10)
-        self.source.close()
+        if self._reconnector is not None and self._reconnector.is_alive():
+            # A reopen in flight: close waits for it (Capture.close), and PortAudio's complaints
+            # about the device still away stay off the terminal, as during the show.
+            with native_stderr_silenced():
+                self.source.close()
+                self._reconnector.join(timeout=1)
+        else:
+            self.source.close()
         self.rss_end_mb = rss_mb()
         wall = time.monotonic()
         final = self._snapshot(wall)
@@ -337,6 +358,8 @@ class Session:
                         if not (self.reconnect and hasattr(self.source, "reopen")):
                             raise DeviceError(f"{lost}; is it still connected?")
                         self._outage(lost)
+                        if self.done:
+                            break
                         last_block = last_turn = time.monotonic()
                     continue
                 last_block = now
@@ -350,30 +373,87 @@ class Session:
 
     def _outage(self, what: str) -> None:
         """The device is gone: say so once, keep the receivers fed with the last pose at the
-        frame rate, and try to reopen a device of the same name once a second until it is back
-        (or the session stops). Audio time goes on with the clock; the time away becomes a gap."""
+        frame rate, and reopen a device of the same name (``_reconnect``, on a thread of its
+        own: a slow reopen holds up no pose) until the show is back or the session stops.
+
+        Back means a fresh pose went out, not just a stream reopened: a new stream of a sound
+        server delivers nothing for a while, then a backlog that ``_frame`` skips as stale, and
+        held poses go on meanwhile. Audio time goes on with the clock (the time away becomes a
+        gap). Held poses take indices after the last frame; once the new stream has delivered,
+        the newest index on its time line (a skipped frame's), or the last held index again while
+        that time line is still behind it (as ``--osc-rate`` repeats an index): the fresh frames
+        that follow carry higher indices, and the rate stays the frame rate throughout.
+        """
         log.warning("%s: holding the last pose and waiting for it to come back", what)
         self.outages += 1
         lost_at = time.monotonic()
-        next_try = lost_at + 1.0
-        k = self.last_frame
-        while not self.stopping.is_set():
-            k += 1
-            due = lost_at + (k - self.last_frame) / self.fps
-            if self.stopping.wait(max(0.0, due - time.monotonic())):
+        period = 1.0 / self.fps
+        self._held_until = max(self._held_until, self.last_frame)
+        frames_before, handled_before = self.frames, self.handled
+        back = self._reconnect()
+        back_at = None  # when the reopened stream was handed over to this thread
+        next_due = lost_at + period
+        while not (self.stopping.is_set() or self.done):
+            now = time.monotonic()
+            if back_at is None and back.is_set():  # the reconnect thread is done with the source
+                back_at = now
+                log.warning("%s device %r is back", self.source.kind, self.source.device.name)
+            if back_at is not None:
+                block = self.source.read(timeout=max(0.0, next_due - now))
+                if block is not None:
+                    self._block(block)
+                    if self.frames > frames_before:  # a fresh pose went out: the show is back
+                        break
+                elif not getattr(self.source, "alive", True) or (
+                    self.handled == handled_before
+                    and time.monotonic() - back_at > NO_AUDIO_S + START_GRACE_S
+                ):  # the new stream died or never delivered: try again
+                    back, back_at = self._reconnect(), None
+            elif self.stopping.wait(max(0.0, next_due - now)):
                 break
+            now = time.monotonic()
+            if now < next_due:
+                continue
+            next_due += period
+            if next_due <= now:  # behind (a stall, a long batch): no burst, go on from now
+                next_due = now + period
+            if self.handled > handled_before:  # the new stream's time line: its newest frame,
+                k = max(self.handled - 1, self._held_until)  # or the last held one, if behind
+            else:
+                k = self._held_until + 1
             if self._last_pose is not None:
                 joints, root = self._last_pose
                 for sink in self.sinks:
                     sink.send_frame(k, k / self.fps, joints, root, None)
+                if self.renderer is not None:
+                    self.renderer.push(joints, root)
                 self.held += 1
-            if time.monotonic() >= next_try:
-                next_try = time.monotonic() + 1.0
-                if self.source.reopen():
-                    log.warning("%s device %r is back", self.source.kind, self.source.device.name)
-                    break
-        self._held_until = k
+            self._held_until = k
         self.outage_s += time.monotonic() - lost_at
+
+    def _reconnect(self) -> threading.Event:
+        """Start a thread that tries ``source.reopen()`` every ``RECONNECT_S`` until it works or
+        the session stops; the event is set once the new stream is handed over. The worker must
+        not use the source's stream until then (reading its queue is fine)."""
+        back = threading.Event()
+
+        def attempts() -> None:
+            _normal_priority()  # a thread inherits the worker's real-time priority
+            while not self.stopping.is_set():
+                started = time.monotonic()
+                try:
+                    ok = self.source.reopen()
+                except Exception:  # noqa: BLE001 - one failed attempt; the next one may work
+                    ok = False
+                if ok:
+                    back.set()
+                    return
+                self.stopping.wait(max(0.0, RECONNECT_S - (time.monotonic() - started)))
+
+        self._reconnector = threading.Thread(target=attempts, name="livedance-reconnect",
+                                             daemon=True)  # fmt: skip
+        self._reconnector.start()
+        return back
 
     def _block(self, block) -> None:
         adc = block.adc_time or block.arrival or self.source.now()
