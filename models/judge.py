@@ -1,0 +1,82 @@
+"""Judge a candidate sampling model quickly, as the model card's E1-E4 rows were judged.
+
+    .venv/bin/python models/judge.py CHECKPOINT [TEMPERATURE]
+
+Prints, with the library's own measurements (seed 0): the motion genre classifier's label of the
+generated dance of each of the 12 held-out songs (validation then test; trained on the train
+split's real dances), each song's mean joint speed against its real dance's, the test split's
+FID_k, FID_g, speed, jerk, diversity, scoreRatios and beat alignment, the genre-switch delays of
+the held-out chains, and the 10-s windows of one 10-minute chain of the test songs (from the
+first) against the training dances' mean joint speed. ``livedance eval --model`` gives the full
+report; this is the short one for comparing training runs.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from livedance.eval import genre as G  # noqa: E402
+from livedance.eval.harness import build_reference, evaluate_dances, load_split  # noqa: E402
+from livedance.eval.metrics import joint_speed  # noqa: E402
+from livedance.model.dancer import load_dancer  # noqa: E402
+
+DATA = ROOT.parent / "shared" / "data" / "dwm"
+FPS = 25.0
+
+
+def main() -> None:
+    t0 = time.time()
+    path = sys.argv[1]
+    temperature = float(sys.argv[2]) if len(sys.argv) > 2 else 1.0
+    split, test = load_split(str(DATA), "test")
+    held = list(split.val) + list(split.test)
+    dancer = load_dancer(path)
+    dancer.temperature = temperature
+
+    def gen(features: np.ndarray) -> np.ndarray:
+        return dancer.generate(features, seed=0)[0]
+
+    train = split.train
+    clf = G.fit([s.poses for s in train], [s.genre for s in train], train[0].skeleton, FPS)
+    dances = [gen(s.features) for s in held]
+    labels = G.classify_dances(clf, dances)
+    right = sum(a == s.genre for a, s in zip(labels, held))
+    named = " ".join(f"{s.name.removeprefix('DANCE_')}:{g[0]}" for s, g in zip(held, labels))
+    print(f"genre {right}/{len(held)}: {named}")
+    ratios = [
+        joint_speed(x, FPS).mean() / joint_speed(s.poses, FPS).mean() for x, s in zip(dances, held)
+    ]
+    print("speed x per song:", " ".join(f"{r:.2f}" for r in ratios), f"mean {np.mean(ratios):.2f}")
+    n_val = len(split.val)
+    ref = build_reference(train, train[0].skeleton, FPS)
+    row = evaluate_dances(dances[n_val:], held[n_val:], ref, dancer.feature_config.names)
+    ratio = {k: round(v, 3) for k, v in row.items() if k.startswith("ratio")}
+    print(f"test: FID_k {row['FID_k']:.1f} FID_g {row['FID_g']:.1f} speed {row['speed m/s']:.3f} "
+          f"jerk {row['jerk m/s3']:.1f} div {row['diversity']:.2f} {ratio} "
+          f"beat {row['beat align']:.3f}")  # fmt: skip
+    delays = []
+    for i, j in G.switch_pairs(held):
+        a, b = held[i], held[j]
+        poses = gen(np.concatenate([a.features, b.features]))
+        delays.append(G.switch_delay(clf, poses, len(a.features) / FPS, b.genre)[0])
+    print("switch delays (s):", " ".join(f"{d:.1f}" for d in delays))
+    chain = np.concatenate([s.features for s in test] * 3)[: int(600 * FPS)]
+    speed = joint_speed(gen(chain), FPS)
+    base = np.mean([joint_speed(s.poses, FPS).mean() for s in train])
+    w = int(10 * FPS)
+    win = np.array([speed[k : k + w].mean() / base for k in range(0, len(speed) - w + 1, w)])
+    out = int(((win < 0.5) | (win > 2)).sum())
+    print(f"10-min chain: {out} of {len(win)} windows outside 0.5x..2x, min {win.min():.2f} "
+          f"median {np.median(win):.2f} max {win.max():.2f}")  # fmt: skip
+    print(f"{time.time() - t0:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
