@@ -178,10 +178,11 @@ def test_frame_indices_and_audio_time(live_run) -> None:
     idx = np.array([int(ln[3]) for ln in frames])
     t = np.array([float(ln[4]) for ln in frames])
     np.testing.assert_allclose(t, idx / FPS, atol=1e-5)  # pose k <-> audio time k / fps
-    assert idx[0] == 0 and idx[-1] == DURATION * FPS - 1
+    # the first frames may be skipped as late on a busy machine (counted like any other skip)
+    assert idx[0] <= 5 and idx[-1] == DURATION * FPS - 1
     steps = np.diff(idx)
     assert (steps >= 1).all()
-    assert int((steps - 1).sum()) == live_run["summary"]["stats"]["skipped"]
+    assert int(idx[0] + (steps - 1).sum()) == live_run["summary"]["stats"]["skipped"]
     assert (steps == 1).mean() > 0.97  # by one, except where frames were skipped
 
 
