@@ -238,7 +238,7 @@ def slow_reopen_run(mic, model, song, tmp_path_factory):
         time.sleep(6.0)
         marks["unload2"] = time.monotonic()
         unload_sink(mic)
-        time.sleep(1.0)
+        time.sleep(2.5)  # the loss is seen within about a second on a busy machine
         marks["term"] = time.monotonic()
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=60)
@@ -269,8 +269,8 @@ def test_held_poses_go_on_at_the_frame_rate_while_a_reopen_is_slow(slow_reopen_r
     index = np.array([k for _, k, _ in frames])
     assert (np.diff(index[(arrivals > m["unload"]) & (arrivals < m["unload2"])]) >= 0).all()
     # during the second outage, until SIGTERM, with the first attempt in flight
-    away = arrivals[(arrivals > m["unload2"] + 0.5) & (arrivals < m["term"])]
-    assert len(away) >= 10 and np.diff(away).max() < 0.3
+    away = arrivals[(arrivals > m["unload2"] + 1.0) & (arrivals < m["term"])]
+    assert len(away) >= 25 and np.diff(away).max() < 0.3, (len(away), np.diff(away).max())
 
 
 @pytest.mark.slow
