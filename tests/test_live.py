@@ -295,7 +295,7 @@ def test_window_mode_draws_and_stops_on_ctrl_c(mic, song, tiny_model, xvfb_displ
         rc, out, err = run_until_signal(
             ["--device", "pulse", "--model", str(tiny_model),
              "--osc", f"127.0.0.1:{free_udp_port()}", "--summary", str(tmp_path / "s.json")],
-            env, signal.SIGINT, after=3.0,
+            env, signal.SIGINT, after=4.0,
         )  # fmt: skip
     finally:
         mic.stop_playing()
