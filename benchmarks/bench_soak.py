@@ -10,8 +10,8 @@ OSC to a receiver in this process and to a port nobody listens on. At 1/6, 2/6, 
 the run (10, 20, 30, 40 minutes of an hour) it injects: a 2-s SIGSTOP, an 8-s SIGSTOP, a 3-s
 suspend of the sink, the sink unloaded and loaded again 3 s later.
 
-Every timing is on ONE clock, the monotonic clock this process and ``livedance live`` share
-(PortAudio's stream clock is the system's monotonic clock, ``audio.capture``). For each
+Every timing is on ONE clock, this process's monotonic clock: the arrival of every frame and the
+start and end of every fault (the audio time of a frame is its index, not a clock). For each
 ``/livedance/frame`` the receiver notes its arrival A (monotonic) and its audio time k / fps, so
 ``offset = A - k / fps`` is the frame's latency plus a constant, plus a steady drift: the audio
 time counts the samples the sound server delivered at their nominal rate, and its sample clock
