@@ -132,6 +132,10 @@ class TrainConfig:
         free_end = self.free_frames_end or self.free_frames
         return chunk, self.free_frames + round(x * (free_end - self.free_frames))
 
+    def final_schedule(self) -> tuple[int, int]:
+        """(chunk, free_frames) once the rollout schedule has grown (validation's pattern)."""
+        return self.schedule(self.warmup_epochs + self.grow_epochs + 1)
+
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 

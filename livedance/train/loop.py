@@ -252,6 +252,26 @@ def fixed_chunks(
     return torch.stack(f), torch.stack(p), torch.stack(m)
 
 
+def sequence_terms(
+    cfg: TrainConfig,
+    out: torch.Tensor,
+    target: torch.Tensor,
+    mask: torch.Tensor,
+    bone_loss: BoneLoss | None,
+    rhythm_loss: RhythmLoss | None,
+) -> torch.Tensor:
+    """The weighted terms added to the network's own loss, for training and validation alike:
+    bone lengths, rhythm and acceleration (each only where its weight is above 0)."""
+    total = out.new_zeros(())
+    if bone_loss is not None and cfg.bone_weight > 0:
+        total = total + cfg.bone_weight * bone_loss(out, target, mask)
+    if rhythm_loss is not None and cfg.rhythm_weight > 0:
+        total = total + cfg.rhythm_weight * rhythm_loss(out, target, mask)
+    if cfg.accel_weight > 0:
+        total = total + cfg.accel_weight * accel_error(out, target, mask)
+    return total
+
+
 def teacher_pattern(
     length: int, cfg: TrainConfig, auto: bool, phase: int = 0, free: int | None = None
 ) -> torch.Tensor:
@@ -284,7 +304,7 @@ def evaluate(
         torch.manual_seed(0)  # a sampling model's draws: the same every epoch
         for s in range(0, len(f), cfg.batch_size):
             sl = slice(s, s + cfg.batch_size)
-            teacher = teacher_pattern(f.shape[1], cfg, auto, free=cfg.schedule(10**9)[1])
+            teacher = teacher_pattern(f.shape[1], cfg, auto, free=cfg.final_schedule()[1])
             out, loss = model(
                 f[sl],
                 p[sl],
@@ -293,12 +313,7 @@ def evaluate(
                 velocity_weight=cfg.velocity_weight,
                 speed_weight=cfg.speed_weight,
             )
-            if bone_loss is not None and cfg.bone_weight > 0:
-                loss = loss + cfg.bone_weight * bone_loss(out, p[sl], m[sl])
-            if rhythm_loss is not None and cfg.rhythm_weight > 0:
-                loss = loss + cfg.rhythm_weight * rhythm_loss(out, p[sl], m[sl])
-            if cfg.accel_weight > 0:
-                loss = loss + cfg.accel_weight * accel_error(out, p[sl], m[sl])
+            loss = loss + sequence_terms(cfg, out, p[sl], m[sl], bone_loss, rhythm_loss)
             total += loss.item() * len(f[sl])
             n += len(f[sl])
     model.train()
@@ -331,7 +346,7 @@ def train_model(
             )
     if model_config.genres:
         genre_ids = {g: i for i, g in enumerate(names)}
-    val_len = min(cfg.schedule(10**9)[0] * 4, max((len(d.poses) for d in va), default=0))
+    val_len = min(cfg.final_schedule()[0] * 4, max((len(d.poses) for d in va), default=0))
     val_chunks = fixed_chunks(va, val_len) if val_len >= 2 else None
     model = DanceModel(model_config)
     if model_config.genre_input:  # the fixed music genre estimator, from the train songs only
@@ -382,12 +397,7 @@ def train_model(
                 genre=g[0] if g else None,
                 genre_weight=cfg.genre_weight,
             )
-            if cfg.bone_weight > 0:
-                loss = loss + cfg.bone_weight * bone_loss(out, p, m)
-            if cfg.rhythm_weight > 0:
-                loss = loss + cfg.rhythm_weight * rhythm_loss(out, p, m)
-            if cfg.accel_weight > 0:
-                loss = loss + cfg.accel_weight * accel_error(out, p, m)
+            loss = loss + sequence_terms(cfg, out, p, m, bone_loss, rhythm_loss)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
