@@ -10,9 +10,10 @@ OSC to a receiver in this process and to a port nobody listens on. At 1/6, 2/6, 
 the run (10, 20, 30, 40 minutes of an hour) it injects: a 2-s SIGSTOP, an 8-s SIGSTOP, a 3-s
 suspend of the sink, the sink unloaded and loaded again 3 s later.
 
-Every timing is on ONE clock, this process's monotonic clock: the arrival of every frame and the
-start and end of every fault (the audio time of a frame is its index, not a clock). For each
-``/livedance/frame`` the receiver notes its arrival A (monotonic) and its audio time k / fps, so
+Every timing is on ONE clock, this process's monotonic clock: the arrival of every frame (the
+kernel's receive stamp, carried onto that clock: a receiver thread scheduled late does not move
+it) and the start and end of every fault (the audio time of a frame is its index, not a clock).
+For each ``/livedance/frame`` the receiver notes its arrival A and its audio time k / fps, so
 ``offset = A - k / fps`` is the frame's latency plus a constant, plus a steady drift: the audio
 time counts the samples the sound server delivered at their nominal rate, and its sample clock
 runs at its own rate against the monotonic clock (the null sink: about +406 ppm, 0.24 s per 10
@@ -78,8 +79,7 @@ class FrameLog:
         self.index = array("q")
         self.stats: list[tuple[float, bytes]] = []
 
-    def __call__(self, data: bytes) -> bool:  # UdpCollector's keep: note, keep nothing
-        now = time.monotonic()
+    def __call__(self, data: bytes, now: float) -> bool:  # UdpCollector's keep: note, keep none
         at = data.find(FRAME_MSG, 0, 64)
         if at >= 0:
             k, _ = struct.unpack_from(">if", data, at + len(FRAME_MSG))

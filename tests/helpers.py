@@ -7,6 +7,7 @@ Tests import from here, never from each other.
 from __future__ import annotations
 
 import socket
+import struct
 import subprocess
 import sys
 import threading
@@ -103,19 +104,42 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
+SO_TIMESTAMPNS = 35  # Linux's <asm-generic/socket.h>; the socket module does not name it
+_TIMESPEC = struct.Struct("@ll")
+
+
+def _arrival(ancillary: list) -> float:
+    """When a datagram reached the socket, on the monotonic clock: the kernel's receive time
+    (CLOCK_REALTIME, SO_TIMESTAMPNS) carried over by its age now, so a receiver thread that was
+    not scheduled for a while (a busy machine) still notes the true arrival of what it reads
+    late; without the stamp, the time it was read."""
+    now = time.monotonic()
+    for level, kind, data in ancillary:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= _TIMESPEC.size:
+            sec, nsec = _TIMESPEC.unpack_from(data)
+            return now - max(0.0, time.time() - (sec + nsec * 1e-9))
+    return now
+
+
 class UdpCollector:
     """A local UDP socket on a thread: counts datagrams, their largest size, and keeps them.
+    Arrival times are the kernel's (``_arrival``), not when the thread got to them.
 
     Args:
         keep: keep every datagram with its arrival time (``datagrams``, ``arrivals``); False
             for long benchmark runs that only need ``count`` and ``largest``; or a function of
-            the datagram saying which to keep (a soak keeps the frames only).
+            the datagram and its arrival saying which to keep (a soak keeps the frames only).
     """
 
     def __init__(self, keep: bool | Callable[[bytes], bool] = True) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        try:  # the kernel notes when each datagram came in
+            self.sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+            self.stamped = True
+        except OSError:
+            self.stamped = False
         self.sock.settimeout(0.2)
         self.port = self.sock.getsockname()[1]
         self.keep = keep
@@ -130,13 +154,13 @@ class UdpCollector:
     def _run(self) -> None:
         while not self._stop.is_set():
             try:
-                data = self.sock.recv(65536)
+                data, ancillary, _, _ = self.sock.recvmsg(65536, 64)
             except OSError:
                 continue
-            now = time.monotonic()
+            now = _arrival(ancillary)
             self.count += 1
             self.largest = max(self.largest, len(data))
-            if self.keep is True or (callable(self.keep) and self.keep(data)):
+            if self.keep is True or (callable(self.keep) and self.keep(data, now)):
                 self.datagrams.append(data)
                 self.arrivals.append(now)
 
