@@ -1,10 +1,13 @@
 """Replay songs offline into pose files and videos (``livedance replay`` and ``demo``).
 
-The offline path, one for replay and eval: decode (on a thread of its own: PyAV decodes with
-the GIL released) -> the same ``FeatureExtractor`` as the live microphone, fed 0.2 s of audio
-at a time -> ``Dancer.run`` (the compiled live step looping over every frame of the piece in
-one call, also without the GIL) on a third thread, in pieces of ``MODEL_PIECE`` frames, so the
-model steps one piece while the next is decoded and analysed. Tests show it gives the poses ``Dancer.step`` gives frame by frame.
+The offline path, one for replay and eval: decode -> the same ``FeatureExtractor`` as the live
+microphone, fed 0.2 s of audio at a time, both on the calling thread -> ``Dancer.run`` (the
+compiled live step looping over every frame of the piece in one call, without the GIL) on a
+second thread, in pieces of ``MODEL_PIECE`` frames, so the model steps one piece while the next
+is decoded and analysed. Decoding on a third thread was slower with both cores free (92x
+against 133x real time for 180 s, `benchmarks/README.md`): decoding and the extractor both need
+the GIL for most of their time, and three threads handing it over cost more than they overlap.
+Tests show it gives the poses ``Dancer.step`` gives frame by frame.
 Every output is written atomically after the whole dance is computed: an interrupted run leaves
 no half file. ``replay_many`` runs a set of songs, several processes at a time.
 """
@@ -28,57 +31,8 @@ MODEL_PIECE = 50  # frames handed to the model thread at a time (2 s): fewer, la
 # keep its Python work (decoding channels, the rig, grounding) off the feature thread's GIL
 
 
-class _Decoder:
-    """``iter_large_blocks`` on a thread of its own, handing blocks over through a bounded queue.
-
-    PyAV decodes with the GIL released, so decoding overlaps the feature extractor. The blocks
-    are the very ones ``iter_large_blocks`` yields; an error in decoding is raised in the
-    caller's loop. ``close`` stops the thread early (within one block).
-    """
-
-    _END = object()
-
-    def __init__(self, song: Path, start: float, duration: float | None) -> None:
-        self._queue: queue.Queue = queue.Queue(maxsize=16)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._work, args=(song, start, duration),
-                                        name="livedance-decode", daemon=True)  # fmt: skip
-        self._thread.start()
-
-    def _work(self, song: Path, start: float, duration: float | None) -> None:
-        blocks = iter_large_blocks(song, start=start, duration=duration)
-        try:
-            for item in blocks:
-                if not self._put(item):
-                    return
-            self._put(self._END)
-        except BaseException as err:  # raised again in the consuming thread
-            self._put(err)
-        finally:
-            blocks.close()
-
-    def _put(self, item: object) -> bool:
-        while not self._stop.is_set():
-            try:
-                self._queue.put(item, timeout=0.1)
-                return True
-            except queue.Full:
-                continue
-        return False
-
-    def __iter__(self):
-        while (item := self._queue.get()) is not self._END:
-            if isinstance(item, BaseException):
-                raise item
-            yield item
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join()
-
-
 class _ModelThread:
-    """``Dancer.run`` on a second thread over the feature pieces the decoder thread hands it.
+    """``Dancer.run`` on a second thread over the feature pieces the decoding thread hands it.
 
     The compiled step releases the GIL, so the model steps one piece of music while the next is
     decoded and analysed: the two halves of replay use both cores. A bounded queue keeps memory
@@ -187,7 +141,7 @@ def replay_song(
             bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]",
         )
     t0 = time.perf_counter()
-    decoder = _Decoder(song, start, duration)
+    decoder = iter_large_blocks(song, start=start, duration=duration)
     model = _ModelThread(dancer)
     extractor = None
     samples = 0
