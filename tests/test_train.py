@@ -362,3 +362,38 @@ def test_accel_error_sees_a_zigzag_that_the_speed_term_does_not() -> None:
     )
     # the speed term barely tells them apart (mean |change| 0.1 vs ~0.11)
     assert speed_error(zigzag, smooth, mask).item() < 1.0 < accel_error(zigzag, smooth, mask).item()
+
+
+def test_speed_over_several_frames_gives_a_tremble_no_speed() -> None:
+    from livedance.model.network import speed_error
+
+    t = torch.arange(60, dtype=torch.float32).reshape(1, 60, 1)
+    still = torch.zeros(1, 60, 1)
+    sway = 0.5 * torch.sin(2 * torch.pi * t / 25)  # one sway a second, as a dance moves
+    # period 4 (6.25 Hz), in place, as E1 trembled; as fast frame to frame as the sway
+    step = (sway[:, 1:] - sway[:, :-1]).abs().mean()
+    tremble = step * torch.sin(torch.pi * t / 2)
+    mask = torch.ones(1, 60, 1, dtype=torch.bool)
+    # frame to frame, the tremble meets the speed term: nothing to gain by moving as the
+    # dance does
+    assert speed_error(tremble, sway, mask).item() < 0.01
+    assert speed_error(still, sway, mask).item() == pytest.approx(1.0, rel=0.05)
+    # over 4 frames it is no speed at all: as far from the sway as standing still
+    lag4 = speed_error(tremble, sway, mask, lag=4).item()
+    assert lag4 == pytest.approx(speed_error(still, sway, mask, lag=4).item(), rel=1e-3)
+    assert speed_error(sway, sway, mask, lag=4).item() == pytest.approx(0.0, abs=1e-9)
+    # the mask is shifted with the lag: an unknown frame drops the pairs it is in
+    half = mask.clone()
+    half[:, 30:] = False
+    assert speed_error(sway[:, :30], sway[:, :30] * 2, None, lag=4).item() == pytest.approx(
+        speed_error(sway, sway * 2, half, lag=4).item()
+    )
+
+
+def test_speed_lag_is_a_train_setting() -> None:
+    from livedance.errors import ConfigError
+    from livedance.train.config import TrainConfig
+
+    assert TrainConfig().speed_lag == 1  # the shipped recipes measure frame to frame
+    with pytest.raises(ConfigError, match="speed_lag"):
+        TrainConfig(speed_lag=0)

@@ -148,18 +148,22 @@ def masked_mse(pred: Tensor, target: Tensor, mask: Tensor | None = None) -> Tens
     return (err * m).sum() / m.sum().clamp(min=1.0)
 
 
-def speed_error(pred: Tensor, target: Tensor, mask: Tensor | None = None) -> Tensor:
+def speed_error(
+    pred: Tensor, target: Tensor, mask: Tensor | None = None, lag: int = 1
+) -> Tensor:
     """Squared relative error of the mean speed per chunk and channel: (B, T, P) -> scalar.
 
-    The speed is the mean absolute frame-to-frame change over the chunk; the error is divided
-    by the batch's mean true speed of that channel, so 1.0 means "off by the typical speed".
+    The speed is the mean absolute change over ``lag`` frames (per frame) over the chunk; the
+    error is divided by the batch's mean true speed of that channel, so 1.0 means "off by the
+    typical speed". With ``lag`` 1 a frame-to-frame zigzag counts as speed; over 2 or more
+    frames it cancels out, so only motion that goes somewhere meets the term.
     """
-    dp = (pred[:, 1:] - pred[:, :-1]).abs()  # (B, T-1, P)
-    dt = (target[:, 1:] - target[:, :-1]).abs()
+    dp = (pred[:, lag:] - pred[:, :-lag]).abs() / lag  # (B, T-lag, P)
+    dt = (target[:, lag:] - target[:, :-lag]).abs() / lag
     if mask is None:
         m = torch.ones_like(dp)
     else:
-        m = (mask[:, 1:] & mask[:, :-1]).to(dp.dtype)
+        m = (mask[:, lag:] & mask[:, :-lag]).to(dp.dtype)
     n = m.sum(1)  # (B, P)
     sp = (dp * m).sum(1) / n.clamp(min=1.0)  # (B, P)
     st = (dt * m).sum(1) / n.clamp(min=1.0)
@@ -349,6 +353,7 @@ class DanceModel(nn.Module):
         noise: float = 0.0,
         velocity_weight: float = 0.0,
         speed_weight: float = 0.0,
+        speed_lag: int = 1,
         state: State | None = None,
         genre: Tensor | None = None,
         genre_weight: float = 0.0,
@@ -366,6 +371,7 @@ class DanceModel(nn.Module):
             velocity_weight: weight of the masked MSE on frame-to-frame differences.
             speed_weight: weight of the squared relative error of each channel's mean speed
                 over the chunk (direction-free, so a frozen pose cannot hide in it).
+            speed_lag: frames the speed term measures the change over (``speed_error``).
             state: start state (default: ``init_state``).
             genre: (B,) genre labels for the auxiliary genre head (``genres`` > 0).
             genre_weight: weight of its cross-entropy.
@@ -411,8 +417,8 @@ class DanceModel(nn.Module):
             vmask = None if mask is None else mask[:, 1:] & mask[:, :-1]
             dv = masked_mse(out[:, 1:] - out[:, :-1], targets[:, 1:] - targets[:, :-1], vmask)
             loss = loss + velocity_weight * dv
-        if speed_weight > 0 and T > 1:
-            loss = loss + speed_weight * speed_error(out, targets, mask)
+        if speed_weight > 0 and T > speed_lag:
+            loss = loss + speed_weight * speed_error(out, targets, mask, speed_lag)
         if genre is not None and genre_weight > 0:
             loss = loss + genre_weight * genre_loss / T
         return out, loss

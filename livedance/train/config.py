@@ -52,6 +52,7 @@ class TrainConfig:
     noise: float = 0.05  # std of Gaussian noise on the fed-back pose (normalised units)
     velocity_weight: float = 1.0  # weight of the frame-difference (velocity) MSEM term
     speed_weight: float = 1.0  # weight of the per-chunk mean-speed term (against freezing)
+    speed_lag: int = 1  # frames that term measures the change over (2+: a zigzag is no speed)
     bone_weight: float = 0.0  # weight of the relative bone-length error term
     rhythm_weight: float = 0.0  # weight of the joint-speed autocorrelation term (the metre)
     rhythm_lag: int = 48  # most frames of lag of that autocorrelation
@@ -78,6 +79,7 @@ class TrainConfig:
             "patience",
             "threads",
             "rhythm_lag",
+            "speed_lag",
         )
         for name in positive:
             if getattr(self, name) < 1:

@@ -8,8 +8,8 @@ noise on every fed-back pose; a rollout schedule (``free_frames_end``, ``chunk_e
 ``grow_epochs``) lengthens the free-running stretches and the chunks epoch by epoch, as Dance
 Revolution's curriculum does. The loss is MSEM (masked MSE) of the pose channels, plus
 ``velocity_weight`` x the MSEM of their frame-to-frame differences, plus ``speed_weight`` x the
-relative error of each channel's mean speed over the chunk (direction-free: a frozen mean pose
-cannot hide in it), plus ``bone_weight`` x the relative bone-length error (``BoneLoss``), plus
+relative error of each channel's mean speed over the chunk (the change over ``speed_lag`` frames;
+direction-free: a frozen mean pose cannot hide in it), plus ``bone_weight`` x the relative bone-length error (``BoneLoss``), plus
 ``rhythm_weight`` x the error of how the joint speed repeats over the chunk (``RhythmLoss``: its
 autocorrelation, the metre), plus ``accel_weight`` x the speed term one derivative up
 (``accel_error``: neither jerkier nor smoother than the dance).
@@ -312,6 +312,7 @@ def evaluate(
                 teacher=teacher,
                 velocity_weight=cfg.velocity_weight,
                 speed_weight=cfg.speed_weight,
+                speed_lag=cfg.speed_lag,
             )
             loss = loss + sequence_terms(cfg, out, p[sl], m[sl], bone_loss, rhythm_loss)
             total += loss.item() * len(f[sl])
@@ -394,6 +395,7 @@ def train_model(
                 noise=cfg.noise,
                 velocity_weight=cfg.velocity_weight,
                 speed_weight=cfg.speed_weight,
+                speed_lag=cfg.speed_lag,
                 genre=g[0] if g else None,
                 genre_weight=cfg.genre_weight,
             )
