@@ -148,9 +148,7 @@ def masked_mse(pred: Tensor, target: Tensor, mask: Tensor | None = None) -> Tens
     return (err * m).sum() / m.sum().clamp(min=1.0)
 
 
-def speed_error(
-    pred: Tensor, target: Tensor, mask: Tensor | None = None, lag: int = 1
-) -> Tensor:
+def speed_error(pred: Tensor, target: Tensor, mask: Tensor | None = None, lag: int = 1) -> Tensor:
     """Squared relative error of the mean speed per chunk and channel: (B, T, P) -> scalar.
 
     The speed is the mean absolute change over ``lag`` frames (per frame) over the chunk; the
