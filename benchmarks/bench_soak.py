@@ -25,7 +25,8 @@ fault moves the time line (audio lost or silence filled in). Measures:
   later than the minute's most punctual frame each frame arrived; the absolute floor, ADC to
   send, is about the live summary's latency p50, a few ms). Fault windows are left out.
 - after each fault, back on time: seconds from the audio returning (SIGCONT sent, the sink
-  resumed, the sink loaded again and playing) to the first frame from which one second of
+  resumed, the first audio that a new recorder, ``parec``, gets from the sink loaded again:
+  about 2 s after the reload, for any client) to the first frame from which one second of
   frames arrives complete (>= 24 frames, consecutive indices) and each within 0.1 s of the
   offset that the show keeps after the fault (the median over 5..35 s after). The shift of that
   offset against the one before the fault is reported too: the audio time the fault cost.
@@ -137,10 +138,11 @@ def inject(name: str, proc: subprocess.Popen, mic: VirtualMic, songs, tmp: Path,
         pactl(mic, "load-module", "module-null-sink", "sink_name=virt")
         pactl(mic, "set-default-source", "virt.monitor")
         mic.play([tmp / "rest.wav"])
-        for _ in range(100):  # the audio is back once paplay's stream plays into the sink
-            if pactl(mic, "list", "short", "sink-inputs").strip():
-                break
-            time.sleep(0.02)
+        # The audio is back when the new sink gives a recorder its first audio (a fresh null
+        # sink delivers nothing to anyone for about 2 s: VirtualMic.first_audio).
+        back = mic.first_audio()
+        if back is not None:
+            return start, back
     return start, time.monotonic()
 
 

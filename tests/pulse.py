@@ -5,6 +5,7 @@ monitor is the default source, so whatever ``paplay`` plays into ``virt`` is wha
 from __future__ import annotations
 
 import os
+import select
 import shutil
 import subprocess
 import tempfile
@@ -13,7 +14,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-TOOLS = ("pulseaudio", "pactl", "paplay")
+TOOLS = ("pulseaudio", "pactl", "paplay", "parec")
 # The null sink renders in chunks as long as the latency its player asks for; paplay's default
 # (about 2 s of buffer) makes the monitor deliver audio in bursts tens of ms late. A short
 # latency makes the virtual microphone deliver steadily, like a sound card's input.
@@ -122,6 +123,26 @@ class VirtualMic:
 
         self._player = threading.Thread(target=player, name="paplay", daemon=True)
         self._player.start()
+
+    def first_audio(self, timeout: float = 10.0) -> float | None:
+        """When the sink's monitor delivers audio to a new recorder (``parec``, the sound
+        server's own client): the monotonic time of its first bytes, or None within ``timeout``.
+
+        A freshly loaded null sink delivers nothing to any recorder for about 2 s (measured
+        here: ``parec`` started at the reload got its first bytes 1.92-1.95 s later, one started
+        3 s after it at once), so this, not the reload, is when the audio is back.
+        """
+        proc = subprocess.Popen(
+            ["parec", "--device=virt.monitor", "--raw", "--format=s16le", "--channels=1",
+             "--rate=22050", f"--latency-msec={PLAY_LATENCY_MS}"],
+            env=self.env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        try:
+            ready, _, _ = select.select([proc.stdout], [], [], timeout)
+            return time.monotonic() if ready else None
+        finally:
+            proc.kill()
+            proc.wait()
 
     def stop_playing(self) -> None:
         self._stop.set()

@@ -14,6 +14,7 @@ ends the show at once, cleanly.
 from __future__ import annotations
 
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -86,6 +87,21 @@ def wait_first_frame(rx: UdpCollector, timeout: float = 60) -> float:
     return time.monotonic()
 
 
+def back_on_time(frames, since: float, keep_from: float, until: float) -> float | None:
+    """Seconds from ``since`` to the first of 25 frames (one second, consecutive indices) that
+    each arrive within 0.1 s of the offset the show keeps afterwards (the median from
+    ``keep_from`` to ``until``): the measure of benchmarks/bench_soak.py. None: never."""
+    after = [(t, k) for t, k, _ in frames if since < t < until]
+    keep = float(np.median([t - k / FPS for t, k in after if t > keep_from]))
+    for i in range(len(after) - 25):
+        run = after[i : i + 25]
+        if all(b[1] - a[1] == 1 for a, b in zip(run, run[1:])) and all(
+            abs(t - k / FPS - keep) < 0.1 for t, k in run
+        ):
+            return run[0][0] - since
+    return None
+
+
 def steady_offset(frames: list[tuple[float, int, float]]) -> float:
     """Arrival minus audio time (t - k / fps) of the most timely frame in the second before the
     first fault (1-2 s after the first frame): the stream's own latency, after the sound
@@ -121,7 +137,8 @@ def faulty_run(mic, model, song, tmp_path_factory):
         time.sleep(3.0)
         load_sink(mic, song)
         marks["reload"] = time.monotonic()
-        time.sleep(4.0)
+        marks["audio_back"] = mic.first_audio() or math.inf  # about 2 s later (the server)
+        time.sleep(max(0.0, marks["reload"] + 5.0 - time.monotonic()))
         proc.send_signal(signal.SIGHUP)
         out, err = proc.communicate(timeout=60)
     finally:
@@ -180,6 +197,18 @@ def test_receivers_are_fed_while_the_device_is_away(faulty_run):
     away = arrivals[(arrivals > m["unload"] + 1.5) & (arrivals < m["reload"])]
     assert len(away) > 20 and np.diff(away).max() < 0.3  # the last pose, at the frame rate
     assert (arrivals > m["reload"] + 3.0).any()  # dancing again after the device came back
+
+
+@pytest.mark.slow
+def test_on_time_soon_after_the_audio_is_back(faulty_run):
+    m = faulty_run["marks"]
+    # the reloaded sink gives a recorder its first audio about 2 s after the reload
+    assert m["audio_back"] - m["reload"] < 4.0
+    back = back_on_time(faulty_run["rx"].frames(), m["audio_back"], m["audio_back"] + 1.2,
+                        m["reload"] + 5.0)  # fmt: skip
+    # 0.36 s on an idle machine, 0.58-0.91 s beside two training runs: the reopened stream first
+    # hands over 0.3-0.4 s of old audio, and the show skips it to the present
+    assert back is not None and back < 1.5, back
 
 
 @pytest.mark.slow
@@ -278,18 +307,10 @@ def test_frames_are_on_time_again_soon_after_the_sink_returns(slow_reopen_run):
     r, m = slow_reopen_run, slow_reopen_run["marks"]
     frames = r["rx"].frames()
     ref = steady_offset(frames)
-    # The first second of frames (25, consecutive) each within 0.1 s of the offset the show
-    # keeps afterwards (the measure of benchmarks/bench_soak.py), counted from the sink's return.
-    after = [(t, k) for t, k, _ in frames if m["reload"] < t < m["unload2"]]
-    keep = float(np.median([t - k / FPS for t, k in after if t > m["reload"] + 4.0]))
-    back = None
-    for i in range(len(after) - 25):
-        run = after[i : i + 25]
-        if all(b[1] - a[1] == 1 for a, b in zip(run, run[1:])) and all(
-            abs(t - k / FPS - keep) < 0.1 for t, k in run
-        ):
-            back = run[0][0] - m["reload"]
-            break
+    # counted from the sink's return (the attempts are slow: the audio's return comes earlier)
+    back = back_on_time(frames, m["reload"], m["reload"] + 4.0, m["unload2"])
+    after = [(t, k) for t, k, _ in frames if m["reload"] + 4.0 < t < m["unload2"]]
+    keep = float(np.median([t - k / FPS for t, k in after]))
     assert back is not None
     # The attempt that finds the sink takes 1.5 s (the hook), the sound server's new stream
     # about 2 s to deliver current audio: the show is back within 5 s of the sink's return.
