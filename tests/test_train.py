@@ -397,3 +397,32 @@ def test_speed_lag_is_a_train_setting() -> None:
     assert TrainConfig().speed_lag == 1  # the shipped recipes measure frame to frame
     with pytest.raises(ConfigError, match="speed_lag"):
         TrainConfig(speed_lag=0)
+
+
+def test_band_error_makes_a_tremble_cost_more_than_standing_still() -> None:
+    from livedance.model.network import speed_error
+    from livedance.train.loop import band_error
+
+    t = torch.arange(60, dtype=torch.float32).reshape(1, 60, 1)
+    sway = 0.5 * torch.sin(2 * torch.pi * t / 25)
+    step = (sway[:, 1:] - sway[:, :-1]).abs().mean()
+    mask = torch.ones(1, 60, 1, dtype=torch.bool)
+    still = torch.zeros_like(sway)
+    assert band_error(sway, sway, mask).item() == pytest.approx(0.0, abs=1e-9)
+    for period in (4, 8):  # 6.25 Hz (E1's tremble), 3.1 Hz (E6's): as fast as the sway
+        tremble = torch.sin(2 * torch.pi * t / period)
+        tremble = tremble * step / (tremble[:, 1:] - tremble[:, :-1]).abs().mean()
+        assert speed_error(tremble, sway, mask).item() < 0.1  # the speed term is content
+        assert band_error(tremble, sway, mask).item() > band_error(still, sway, mask).item()
+    # some of the sway is better than none, and the closer the better
+    assert (
+        band_error(sway, sway, mask)
+        < band_error(0.8 * sway, sway, mask)
+        < band_error(0.4 * sway, sway, mask)
+        < band_error(still, sway, mask)
+    )
+    # a channel with an unknown frame is left out
+    two = torch.cat([sway, sway], 2)
+    half = torch.ones(1, 60, 2, dtype=torch.bool)
+    half[0, 10, 1] = False
+    assert band_error(torch.cat([sway, still], 2), two, half).item() == pytest.approx(0.0, abs=1e-9)

@@ -12,7 +12,8 @@ relative error of each channel's mean speed over the chunk (the change over ``sp
 direction-free: a frozen mean pose cannot hide in it), plus ``bone_weight`` x the relative bone-length error (``BoneLoss``), plus
 ``rhythm_weight`` x the error of how the joint speed repeats over the chunk (``RhythmLoss``: its
 autocorrelation, the metre), plus ``accel_weight`` x the speed term one derivative up
-(``accel_error``: neither jerkier nor smoother than the dance).
+(``accel_error``: neither jerkier nor smoother than the dance), plus ``band_weight`` x the
+error of the velocity's amplitude per frequency band (``band_error``: no tremble for speed).
 Adam, validation loss per epoch, early stopping on it (best weights kept), a time cap.
 Statistics for normalisation come from the training split only and go into the checkpoint.
 """
@@ -152,6 +153,39 @@ def accel_error(out: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> 
     return speed_error(out[:, 1:] - out[:, :-1], target[:, 1:] - target[:, :-1], known)
 
 
+BAND_EDGES_HZ = (0.0, 1.0, 2.0, 3.0, 4.5, 6.5, 9.0, 12.5)  # band_error's bands (fps 25)
+
+
+def band_error(
+    out: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, fps: float = 25.0
+) -> torch.Tensor:
+    """How fast the dance moves at each pace: the squared relative error of each channel's
+    velocity amplitude in the frequency bands ``BAND_EDGES_HZ`` over the chunk, generated
+    against true, relative to the channel's typical amplitude over all bands. A tremble (E1's 6.25 Hz, E6's 3 Hz) pays for the energy the real dance lacks
+    in its band and for the slow motion it lacks at 0-2 Hz, where the mean speed terms only see
+    the sum of them. Chunks with an unknown frame in a channel leave that channel out."""
+    if out.shape[1] < 8:
+        return out.new_zeros(())
+    known = (mask[:, 1:] & mask[:, :-1]).all(1)  # (B, P)
+    freq = torch.fft.rfftfreq(out.shape[1] - 1, d=1.0 / fps)
+    window = torch.hann_window(out.shape[1] - 1, periodic=False, dtype=out.dtype)[None, :, None]
+
+    def bands(x: torch.Tensor) -> torch.Tensor:  # (B, T, P) -> (B, bands, P) amplitudes
+        v = (x[:, 1:] - x[:, :-1]) * window  # Hann: a slow sway stays in its own band
+        power = torch.fft.rfft(v, dim=1).abs() ** 2  # (B, F, P)
+        return torch.stack([(power[:, (freq >= lo) & (freq < hi)].sum(1) + 1e-8).sqrt()
+                            for lo, hi in zip(BAND_EDGES_HZ, BAND_EDGES_HZ[1:])], 1)  # fmt: skip
+
+    bo, bt = bands(out), bands(target).detach()
+    k = known.unsqueeze(1).to(out.dtype)  # (B, 1, P)
+    # in units of the channel's typical amplitude over all bands: a band the dance barely uses
+    # does not make its error huge
+    total = (bt.sum(1, keepdim=True) * k).sum(0, keepdim=True)  # (1, 1, P)
+    scale = total / k.sum(0, keepdim=True).clamp(min=1.0) + 1e-3
+    err = ((bo - bt) / scale) ** 2 * k
+    return err.sum() / k.sum().clamp(min=1.0)  # summed over the bands, averaged over channels
+
+
 def _masked_stats(x: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-channel mean/std of x (N, C) over the rows where m (N, C) is True."""
     w = m.astype(np.float64)
@@ -261,7 +295,8 @@ def sequence_terms(
     rhythm_loss: RhythmLoss | None,
 ) -> torch.Tensor:
     """The weighted terms added to the network's own loss, for training and validation alike:
-    bone lengths, rhythm and acceleration (each only where its weight is above 0)."""
+    bone lengths, rhythm, acceleration and speed per band (each only where its weight is above
+    0)."""
     total = out.new_zeros(())
     if bone_loss is not None and cfg.bone_weight > 0:
         total = total + cfg.bone_weight * bone_loss(out, target, mask)
@@ -269,6 +304,8 @@ def sequence_terms(
         total = total + cfg.rhythm_weight * rhythm_loss(out, target, mask)
     if cfg.accel_weight > 0:
         total = total + cfg.accel_weight * accel_error(out, target, mask)
+    if cfg.band_weight > 0:
+        total = total + cfg.band_weight * band_error(out, target, mask)
     return total
 
 
