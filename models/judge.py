@@ -1,10 +1,11 @@
-"""Judge a candidate sampling model quickly, as the model card's E1-E4 rows were judged.
+"""Judge a candidate sampling model quickly, as the model card's E1-E10 rows were judged.
 
     .venv/bin/python models/judge.py CHECKPOINT [TEMPERATURE]
 
 Prints, with the library's own measurements (seed 0): the motion genre classifier's label of the
 generated dance of each of the 12 held-out songs (validation then test; trained on the train
-split's real dances), each song's mean joint speed against its real dance's, the test split's
+split's real dances), each song's mean joint speed against its real dance's, where the power of
+the joint velocities lies on the first test song (a tremble shows at 5-8 Hz), the test split's
 FID_k, FID_g, speed, jerk, diversity, scoreRatios and beat alignment, the genre-switch delays of
 the held-out chains, and the 10-s windows of one 10-minute chain of the test songs (from the
 first) against the training dances' mean joint speed. ``livedance eval --model`` gives the full
@@ -31,6 +32,15 @@ DATA = ROOT.parent / "shared" / "data" / "dwm"
 FPS = 25.0
 
 
+def velocity_power(poses: np.ndarray, bands) -> list[float]:
+    """Share of the frame-to-frame velocity's power (all joint coordinates, the whole dance) in
+    each frequency band (Hz)."""
+    v = np.diff(poses, axis=0).reshape(len(poses) - 1, -1)
+    power = np.abs(np.fft.rfft(v - v.mean(0), axis=0)) ** 2
+    freq = np.fft.rfftfreq(len(v), 1.0 / FPS)
+    return [float(power[(freq >= lo) & (freq < hi)].sum() / power.sum()) for lo, hi in bands]
+
+
 def main() -> None:
     t0 = time.time()
     path = sys.argv[1]
@@ -55,6 +65,12 @@ def main() -> None:
     ]
     print("speed x per song:", " ".join(f"{r:.2f}" for r in ratios), f"mean {np.mean(ratios):.2f}")
     n_val = len(split.val)
+    first = held[n_val]  # the first test song: where the tremble shows in the spectrum
+    bands = ((0, 2), (2, 5), (5, 8), (8, 12.6))
+    shares = [velocity_power(x, bands) for x in (dances[n_val], first.poses)]
+    print(f"velocity power in 0-2/2-5/5-8/8-12.5 Hz on {first.name}: generated "
+          f"{' '.join(f'{v:.2f}' for v in shares[0])}, real "
+          f"{' '.join(f'{v:.2f}' for v in shares[1])}")  # fmt: skip
     ref = build_reference(train, train[0].skeleton, FPS)
     row = evaluate_dances(dances[n_val:], held[n_val:], ref, dancer.feature_config.names)
     ratio = {k: round(v, 3) for k, v in row.items() if k.startswith("ratio")}
