@@ -87,10 +87,12 @@ def wait_first_frame(rx: UdpCollector, timeout: float = 60) -> float:
     return time.monotonic()
 
 
-def back_on_time(frames, since: float, keep_from: float, until: float) -> float | None:
-    """Seconds from ``since`` to the first of 25 frames (one second, consecutive indices) that
-    each arrive within 0.1 s of the offset the show keeps afterwards (the median from
-    ``keep_from`` to ``until``): the measure of benchmarks/bench_soak.py. None: never."""
+def back_on_time(
+    frames, since: float, keep_from: float, until: float
+) -> tuple[float | None, float]:
+    """(seconds from ``since`` to the first of 25 frames (one second, consecutive indices) that
+    each arrive within 0.1 s of the offset the show keeps afterwards, or None: never; that
+    offset, the median from ``keep_from`` to ``until``): the measure of bench_soak.py."""
     after = [(t, k) for t, k, _ in frames if since < t < until]
     keep = float(np.median([t - k / FPS for t, k in after if t > keep_from]))
     for i in range(len(after) - 25):
@@ -98,8 +100,8 @@ def back_on_time(frames, since: float, keep_from: float, until: float) -> float 
         if all(b[1] - a[1] == 1 for a, b in zip(run, run[1:])) and all(
             abs(t - k / FPS - keep) < 0.1 for t, k in run
         ):
-            return run[0][0] - since
-    return None
+            return run[0][0] - since, keep
+    return None, keep
 
 
 def steady_offset(frames: list[tuple[float, int, float]]) -> float:
@@ -204,8 +206,8 @@ def test_on_time_soon_after_the_audio_is_back(faulty_run):
     m = faulty_run["marks"]
     # the reloaded sink gives a recorder its first audio about 2 s after the reload
     assert m["audio_back"] - m["reload"] < 4.0
-    back = back_on_time(faulty_run["rx"].frames(), m["audio_back"], m["audio_back"] + 1.2,
-                        m["reload"] + 5.0)  # fmt: skip
+    since = m["audio_back"]
+    back, _ = back_on_time(faulty_run["rx"].frames(), since, since + 1.2, m["reload"] + 5.0)
     # 0.36 s on an idle machine, 0.58-0.91 s beside two training runs: the reopened stream first
     # hands over 0.3-0.4 s of old audio, and the show skips it to the present
     assert back is not None and back < 1.5, back
@@ -308,9 +310,7 @@ def test_frames_are_on_time_again_soon_after_the_sink_returns(slow_reopen_run):
     frames = r["rx"].frames()
     ref = steady_offset(frames)
     # counted from the sink's return (the attempts are slow: the audio's return comes earlier)
-    back = back_on_time(frames, m["reload"], m["reload"] + 4.0, m["unload2"])
-    after = [(t, k) for t, k, _ in frames if m["reload"] + 4.0 < t < m["unload2"]]
-    keep = float(np.median([t - k / FPS for t, k in after]))
+    back, keep = back_on_time(frames, m["reload"], m["reload"] + 4.0, m["unload2"])
     assert back is not None
     # The attempt that finds the sink takes 1.5 s (the hook), the sound server's new stream
     # about 2 s to deliver current audio: the show is back within 5 s of the sink's return.

@@ -153,8 +153,9 @@ def speed_error(pred: Tensor, target: Tensor, mask: Tensor | None = None, lag: i
 
     The speed is the mean absolute change over ``lag`` frames (per frame) over the chunk; the
     error is divided by the batch's mean true speed of that channel, so 1.0 means "off by the
-    typical speed". With ``lag`` 1 a frame-to-frame zigzag counts as speed; over 2 or more
-    frames it cancels out, so only motion that goes somewhere meets the term.
+    typical speed". With ``lag`` 1 a frame-to-frame zigzag counts as speed; over ``lag`` frames
+    a tremble whose period divides ``lag`` cancels out (a slower one still counts: run E6 of
+    the model card).
     """
     dp = (pred[:, lag:] - pred[:, :-lag]).abs() / lag  # (B, T-lag, P)
     dt = (target[:, lag:] - target[:, :-lag]).abs() / lag

@@ -8,9 +8,9 @@ noise on every fed-back pose; a rollout schedule (``free_frames_end``, ``chunk_e
 ``grow_epochs``) lengthens the free-running stretches and the chunks epoch by epoch, as Dance
 Revolution's curriculum does. The loss is MSEM (masked MSE) of the pose channels, plus
 ``velocity_weight`` x the MSEM of their frame-to-frame differences, plus ``speed_weight`` x the
-relative error of each channel's mean speed over the chunk (the change over ``speed_lag`` frames;
-direction-free: a frozen mean pose cannot hide in it), plus ``bone_weight`` x the relative bone-length error (``BoneLoss``), plus
-``rhythm_weight`` x the error of how the joint speed repeats over the chunk (``RhythmLoss``: its
+relative error of each channel's mean speed over the chunk (the change over ``speed_lag``
+frames; direction-free: a frozen mean pose cannot hide in it), plus ``bone_weight`` x the
+relative bone-length error (``BoneLoss``), plus ``rhythm_weight`` x the error of how the joint speed repeats over the chunk (``RhythmLoss``: its
 autocorrelation, the metre), plus ``accel_weight`` x the speed term one derivative up
 (``accel_error``: neither jerkier nor smoother than the dance), plus ``band_weight`` x the
 error of the velocity's amplitude per frequency band (``band_error``: no tremble for speed).
@@ -161,20 +161,23 @@ def band_error(
 ) -> torch.Tensor:
     """How fast the dance moves at each pace: the squared relative error of each channel's
     velocity amplitude in the frequency bands ``BAND_EDGES_HZ`` over the chunk, generated
-    against true, relative to the channel's typical amplitude over all bands. A tremble (E1's 6.25 Hz, E6's 3 Hz) pays for the energy the real dance lacks
-    in its band and for the slow motion it lacks at 0-2 Hz, where the mean speed terms only see
-    the sum of them. Chunks with an unknown frame in a channel leave that channel out."""
+    against true, relative to the channel's typical amplitude over all bands. A tremble (E1's
+    6.25 Hz, E6's 3 Hz) pays for the energy the real dance lacks in its band and for the slow
+    motion it lacks at 0-2 Hz, where the mean speed terms only see the sum of them. Chunks with
+    an unknown frame in a channel leave that channel out."""
     if out.shape[1] < 8:
         return out.new_zeros(())
     known = (mask[:, 1:] & mask[:, :-1]).all(1)  # (B, P)
     freq = torch.fft.rfftfreq(out.shape[1] - 1, d=1.0 / fps)
     window = torch.hann_window(out.shape[1] - 1, periodic=False, dtype=out.dtype)[None, :, None]
+    edges = BAND_EDGES_HZ
+    member = torch.stack([(freq >= lo) & (freq < hi) for lo, hi in zip(edges, edges[1:])], 1)
+    member = member.to(out.dtype)  # (F, bands): which band each frequency bin falls in
 
     def bands(x: torch.Tensor) -> torch.Tensor:  # (B, T, P) -> (B, bands, P) amplitudes
         v = (x[:, 1:] - x[:, :-1]) * window  # Hann: a slow sway stays in its own band
         power = torch.fft.rfft(v, dim=1).abs() ** 2  # (B, F, P)
-        return torch.stack([(power[:, (freq >= lo) & (freq < hi)].sum(1) + 1e-8).sqrt()
-                            for lo, hi in zip(BAND_EDGES_HZ, BAND_EDGES_HZ[1:])], 1)  # fmt: skip
+        return (torch.einsum("bfp,fn->bnp", power, member) + 1e-8).sqrt()
 
     bo, bt = bands(out), bands(target).detach()
     k = known.unsqueeze(1).to(out.dtype)  # (B, 1, P)
