@@ -426,3 +426,53 @@ def test_band_error_makes_a_tremble_cost_more_than_standing_still() -> None:
     half = torch.ones(1, 60, 2, dtype=torch.bool)
     half[0, 10, 1] = False
     assert band_error(torch.cat([sway, still], 2), two, half).item() == pytest.approx(0.0, abs=1e-9)
+
+
+def test_style_critic_tells_the_genres_apart_and_pulls_the_dance_towards_its_genre() -> None:
+    from livedance.train.style import StyleCritic
+
+    rng = np.random.default_rng(1)
+    t = np.arange(400) / 25.0
+
+    def dance(hz: float, amp: float) -> torch.Tensor:  # normalised channels (T, 73)
+        base = rng.normal(size=73)
+        x = base + amp * np.sin(2 * np.pi * hz * t + rng.normal(size=(73, 1))).T
+        return torch.from_numpy((x + 0.02 * rng.normal(size=x.shape)).astype(np.float32))
+
+    slow = [dance(0.5, 0.4) for _ in range(3)]  # genre 0: a slow, wide sway
+    fast = [dance(2.0, 0.2) for _ in range(3)]  # genre 1: quick, small steps
+    critic = StyleCritic(DWM23, np.ones(73, np.float32), 50, 2)
+    poses = slow[:2] + fast[:2]
+    masks = [torch.ones(p.shape, dtype=torch.bool) for p in poses]
+    assert critic.fit(poses, masks, [0, 0, 1, 1]) > 0.9
+    held = torch.stack([slow[2][:50], fast[2][:50]])
+    assert critic.logits(held).argmax(1).tolist() == [0, 1]
+    right, wrong = torch.tensor([0, 1]), torch.tensor([1, 0])
+    mask = torch.ones(held.shape, dtype=torch.bool)
+    assert critic(held, right, mask) < critic(held, wrong, mask)
+    # differentiable: the gradient moves a slow chunk towards the fast genre when asked
+    x = slow[2][:50].clone()[None].requires_grad_(True)
+    loss = critic(x, torch.tensor([1]), torch.ones(x.shape, dtype=torch.bool))
+    loss.backward()
+    with torch.no_grad():
+        after = critic(x - 0.05 * x.grad / x.grad.norm(), torch.tensor([1]), mask[:1])
+    assert after < loss
+    # an unknown channel in the window, or a chunk shorter than it, counts for nothing
+    holey = mask.clone()
+    holey[0, 10, 5] = False
+    assert critic(held, wrong, holey).item() == pytest.approx(
+        critic(held[1:], wrong[1:], mask[1:]).item()
+    )
+    assert critic(held[:, :20], right, mask[:, :20]).item() == 0.0
+
+
+def test_training_with_the_style_term() -> None:
+    seqs = dwm_sequences(4)
+    seqs[1].genre = seqs[3].genre = "C"
+    mc = ModelConfig(n_features=28, pose_dim=73, **TINY)
+    res = train_model(seqs[:2], seqs[2:], mc, tiny_train(style_weight=0.5), DWM23, progress=False)
+    plain = train_model(seqs[:2], seqs[2:], mc, tiny_train(), DWM23, progress=False)
+    assert all(math.isfinite(v) for v in res.history["train"])
+    assert res.history["train"][0] > plain.history["train"][0]  # the term is in the loss
+    with pytest.raises(ConfigError, match="style_weight"):
+        TrainConfig(style_weight=-1.0)

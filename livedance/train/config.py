@@ -58,6 +58,7 @@ class TrainConfig:
     rhythm_lag: int = 48  # most frames of lag of that autocorrelation
     accel_weight: float = 0.0  # weight of the per-chunk mean-acceleration term (against jitter)
     band_weight: float = 0.0  # weight of the velocity-amplitude-per-frequency-band term
+    style_weight: float = 0.0  # weight of the genre critic's cross-entropy (``StyleCritic``)
     genre_balance: float = 0.0  # chunks per genre: 0 by frames, 1 every genre equally often
     genre_weight: float = 0.0  # weight of the auxiliary genre head's cross-entropy
     grad_clip: float = 1.0  # max gradient norm
@@ -106,6 +107,7 @@ class TrainConfig:
             "rhythm_weight",
             "accel_weight",
             "band_weight",
+            "style_weight",
             "max_minutes",
             "genre_balance",
             "genre_weight",

@@ -13,7 +13,10 @@ frames; direction-free: a frozen mean pose cannot hide in it), plus ``bone_weigh
 relative bone-length error (``BoneLoss``), plus ``rhythm_weight`` x the error of how the joint speed repeats over the chunk (``RhythmLoss``: its
 autocorrelation, the metre), plus ``accel_weight`` x the speed term one derivative up
 (``accel_error``: neither jerkier nor smoother than the dance), plus ``band_weight`` x the
-error of the velocity's amplitude per frequency band (``band_error``: no tremble for speed).
+error of the velocity's amplitude per frequency band (``band_error``: no tremble for speed),
+plus ``style_weight`` x a frozen genre critic's cross-entropy on the chunk against its song's
+genre (``livedance.train.style``: fitted on the training songs' real motion before the first
+epoch; training batches only, validation measures the rest).
 Adam, validation loss per epoch, early stopping on it (best weights kept), a time cap.
 Statistics for normalisation come from the training split only and go into the checkpoint.
 """
@@ -44,6 +47,7 @@ from livedance.model.rig import Rig, rig_for_training
 from livedance.model.sampling import context_indices, fit_genre_estimator, music_context
 from livedance.skeleton import Skeleton
 from livedance.train.config import RunConfig, TrainConfig
+from livedance.train.style import StyleCritic
 
 STD_FLOOR = 1e-3
 
@@ -385,8 +389,16 @@ def train_model(
                 f"model.{key} is {n} but the training split has "
                 f"{len(names)} genres ({', '.join(names)})"
             )
-    if model_config.genres:
+    if model_config.genres or cfg.style_weight > 0:
         genre_ids = {g: i for i, g in enumerate(names)}
+    critic = None
+    if cfg.style_weight > 0:
+        critic = StyleCritic(skeleton, norm.pose_std, cfg.chunk, len(names))
+        fitted = critic.fit(
+            [d.poses for d in tr], [d.mask for d in tr], [names.index(d.genre) for d in tr]
+        )
+        if progress:
+            print(f"style critic: {fitted:.3f} of the training songs' windows named right")
     val_len = min(cfg.final_schedule()[0] * 4, max((len(d.poses) for d in va), default=0))
     val_chunks = fixed_chunks(va, val_len) if val_len >= 2 else None
     model = DanceModel(model_config)
@@ -436,10 +448,12 @@ def train_model(
                 velocity_weight=cfg.velocity_weight,
                 speed_weight=cfg.speed_weight,
                 speed_lag=cfg.speed_lag,
-                genre=g[0] if g else None,
+                genre=g[0] if g and model_config.genres else None,
                 genre_weight=cfg.genre_weight,
             )
             loss = loss + sequence_terms(cfg, out, p, m, bone_loss, rhythm_loss)
+            if critic is not None:
+                loss = loss + cfg.style_weight * critic(out, g[0], m)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
