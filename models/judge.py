@@ -1,15 +1,16 @@
-"""Judge a candidate sampling model quickly, as the model card's E1-E10 rows were judged.
+"""Judge a candidate sampling model quickly, as the model card's E1-E13 rows were judged.
 
     .venv/bin/python models/judge.py CHECKPOINT [TEMPERATURE]
 
 Prints, with the library's own measurements (seed 0): the motion genre classifier's label of the
 generated dance of each of the 12 held-out songs (validation then test; trained on the train
-split's real dances), each song's mean joint speed against its real dance's, where the power of
-the joint velocities lies on the first test song (a tremble shows at 5-8 Hz), the test split's
-FID_k, FID_g, speed, jerk, diversity, scoreRatios and beat alignment, the genre-switch delays of
-the held-out chains, and the 10-s windows of one 10-minute chain of the test songs (from the
-first) against the training dances' mean joint speed. ``livedance eval --model`` gives the full
-report; this is the short one for comparing training runs.
+split's real dances), each song's mean joint speed against its real dance's, the strongest repeat
+of each song's joint speed (a loop of the network's own shows as the same lag on every song),
+where the power of the joint velocities lies on the first test song (a tremble shows at 5-8 Hz),
+the test split's FID_k, FID_g, speed, jerk, diversity, scoreRatios and beat alignment, the
+genre-switch delays of the held-out chains, and the 10-s windows of one 10-minute chain of the
+test songs (from the first) against the training dances' mean joint speed. ``livedance eval
+--model`` gives the full report; this is the short one for comparing training runs.
 """
 
 from __future__ import annotations
@@ -41,6 +42,16 @@ def velocity_power(poses: np.ndarray, bands) -> list[float]:
     return [float(power[(freq >= lo) & (freq < hi)].sum() / power.sum()) for lo, hi in bands]
 
 
+def loop_peak(poses: np.ndarray, skeleton) -> tuple[int, float]:
+    """The strongest repeat of the mean joint speed (lag in frames, autocorrelation) at lags of
+    10-75 frames, averaged over the classifier's 10-s windows: a dance that runs on a loop of
+    its own shows 0.8 at the same lag on every song, a real dance at most 0.5."""
+    feats, _ = G.windows(poses, skeleton, FPS)
+    ac = feats[:, -G.MAX_LAG :].mean(0)
+    lag = int(np.argmax(ac[9:])) + 10
+    return lag, float(ac[lag - 1])
+
+
 def main() -> None:
     t0 = time.time()
     path = sys.argv[1]
@@ -64,6 +75,11 @@ def main() -> None:
         joint_speed(x, FPS).mean() / joint_speed(s.poses, FPS).mean() for x, s in zip(dances, held)
     ]
     print("speed x per song:", " ".join(f"{r:.2f}" for r in ratios), f"mean {np.mean(ratios):.2f}")
+    peaks = [loop_peak(x, train[0].skeleton) for x in dances]
+    real_peaks = [loop_peak(s.poses, train[0].skeleton)[1] for s in held]
+    print("speed loop (lag: autocorrelation) per song:",
+          " ".join(f"{lag}:{v:.2f}" for lag, v in peaks),
+          f"median {np.median([v for _, v in peaks]):.2f}, real median {np.median(real_peaks):.2f}")  # fmt: skip
     n_val = len(split.val)
     first = held[n_val]  # the first test song: where the tremble shows in the spectrum
     bands = ((0, 2), (2, 5), (5, 8), (8, 12.6))

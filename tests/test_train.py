@@ -476,3 +476,42 @@ def test_training_with_the_style_term() -> None:
     assert res.history["train"][0] > plain.history["train"][0]  # the term is in the loss
     with pytest.raises(ConfigError, match="style_weight"):
         TrainConfig(style_weight=-1.0)
+
+
+def test_burn_in_starts_a_chunk_where_the_networks_own_stream_would_be() -> None:
+    torch.manual_seed(0)
+    mc = ModelConfig(n_features=28, pose_dim=73, **TINY)
+    from livedance.model.network import DanceModel
+
+    model = DanceModel(mc).eval()
+    f = torch.randn(2, 30, 28)
+    whole, _ = model.forward(f, None)
+    state = model.run_free(f[:, :20])
+    rest, _ = model.forward(f[:, 20:], None, state=state)
+    torch.testing.assert_close(rest, whole[:, 20:])  # the same stream, continued
+    fresh, _ = model.forward(f[:, 20:], None)
+    assert (fresh - whole[:, 20:]).abs().max() > 1e-4  # a fresh start is not
+
+
+def test_training_with_burn_in(monkeypatch) -> None:
+    from livedance.model.network import DanceModel
+
+    calls = []
+    original = DanceModel.run_free
+
+    def spy(self, features, noise=0.0):
+        calls.append((features.shape[1], noise))
+        return original(self, features, noise)
+
+    monkeypatch.setattr(DanceModel, "run_free", spy)
+    seqs = dwm_sequences(3)
+    mc = ModelConfig(n_features=28, pose_dim=73, **TINY)
+    res = train_model(seqs[:2], seqs[2:], mc, tiny_train(burn_in=20, noise=0.05), DWM23,
+                      progress=False)  # fmt: skip
+    assert all(math.isfinite(v) for v in res.history["train"])
+    assert calls and set(calls) == {(20, 0.05)}  # after the warm-up only, every batch
+    assert len(calls) == 2  # 8 chunks of 4 per epoch, the second epoch
+    from livedance.errors import DataError
+
+    with pytest.raises(DataError, match="frames a training chunk needs"):
+        train_model(seqs[:2], seqs[2:], mc, tiny_train(burn_in=50), DWM23, progress=False)

@@ -422,6 +422,22 @@ class DanceModel(nn.Module):
             loss = loss + genre_weight * genre_loss / T
         return out, loss
 
+    @torch.no_grad()
+    def run_free(self, features: Tensor, noise: float = 0.0) -> State:
+        """The state after dancing ``features`` (B, T, F + C) freely from a fresh stream, with
+        Gaussian noise of std ``noise`` on every fed-back pose (as generation feeds it back): the
+        start of a training chunk that follows the network's own rollout (``train.burn_in``)."""
+        st = self.init_state(features.shape[0])
+        for t in range(features.shape[1]):
+            prev = st["prev"]
+            if noise > 0:
+                prev = prev + noise * torch.randn_like(prev)
+            y, st = self._step(features[:, t], prev, st)
+            st.pop("genre_logits", None)
+            if self.config.mixtures:
+                st["prev"] = self.mixture_sample(*self.mixture(y, prev))
+        return st
+
     # ---- inference ---------------------------------------------------------------------
 
     @torch.inference_mode()

@@ -48,6 +48,7 @@ class TrainConfig:
     free_frames_end: int = 0  # rollout schedule: free frames grow to this (0: no growth) ...
     chunk_end: int = 0  # ... and the chunk to this many frames (0: ``chunk`` throughout) ...
     grow_epochs: int = 0  # ... linearly over this many epochs after the warm-up
+    burn_in: int = 0  # frames the network dances freely (no gradient) before each chunk
     warmup_epochs: int = 2  # epochs of pure teacher forcing before auto-conditioning starts
     noise: float = 0.05  # std of Gaussian noise on the fed-back pose (normalised units)
     velocity_weight: float = 1.0  # weight of the frame-difference (velocity) MSEM term
@@ -93,6 +94,7 @@ class TrainConfig:
             "free_frames_end",
             "chunk_end",
             "grow_epochs",
+            "burn_in",
         ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"train.{name} must not be negative")

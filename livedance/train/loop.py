@@ -6,7 +6,9 @@ forcing, the fed-back pose alternates between ``teacher_frames`` frames of groun
 ``free_frames`` frames of the model's own output (at a random phase per batch), with Gaussian
 noise on every fed-back pose; a rollout schedule (``free_frames_end``, ``chunk_end``,
 ``grow_epochs``) lengthens the free-running stretches and the chunks epoch by epoch, as Dance
-Revolution's curriculum does. The loss is MSEM (masked MSE) of the pose channels, plus
+Revolution's curriculum does; with ``burn_in`` every chunk after the warm-up starts from the state
+the network reaches dancing the ``burn_in`` frames before it on its own (no gradient), so it
+learns from the states of long streams, not only from fresh ones. The loss is MSEM (masked MSE) of the pose channels, plus
 ``velocity_weight`` x the MSEM of their frame-to-frame differences, plus ``speed_weight`` x the
 relative error of each channel's mean speed over the chunk (the change over ``speed_lag``
 frames; direction-free: a frozen mean pose cannot hide in it), plus ``bone_weight`` x the
@@ -435,8 +437,12 @@ def train_model(
         losses = []
         for _ in range(steps):
             f, p, m, *g = sample_chunks(
-                tr, cfg.batch_size, chunk, rng, cfg.genre_balance, genre_ids
+                tr, cfg.batch_size, cfg.burn_in + chunk, rng, cfg.genre_balance, genre_ids
             )
+            start_state = None
+            if cfg.burn_in and auto:  # the chunk starts from the network's own long rollout
+                start_state = model.run_free(f[:, : cfg.burn_in], cfg.noise)
+            f, p, m = f[:, cfg.burn_in :], p[:, cfg.burn_in :], m[:, cfg.burn_in :]
             phase = int(rng.integers(0, cfg.teacher_frames + free))
             teacher = teacher_pattern(chunk, cfg, auto, phase, free)
             out, loss = model(
@@ -448,6 +454,7 @@ def train_model(
                 velocity_weight=cfg.velocity_weight,
                 speed_weight=cfg.speed_weight,
                 speed_lag=cfg.speed_lag,
+                state=start_state,
                 genre=g[0] if g and model_config.genres else None,
                 genre_weight=cfg.genre_weight,
             )
