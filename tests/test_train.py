@@ -515,3 +515,39 @@ def test_training_with_burn_in(monkeypatch) -> None:
 
     with pytest.raises(DataError, match="frames a training chunk needs"):
         train_model(seqs[:2], seqs[2:], mc, tiny_train(burn_in=50), DWM23, progress=False)
+
+
+def test_floor_loss_sees_a_hop_of_the_lowest_foot_and_not_the_real_dance(dwm_dir) -> None:
+    from livedance.model.ground import FOOT_JOINTS
+    from livedance.model.poses import encode_poses
+    from livedance.train.loop import FloorLoss
+
+    sk = json.loads((dwm_dir / "DANCE_W_31" / "skeletons.json").read_text())
+    joints = np.asarray(sk["skeletons"], np.float32) * 0.01  # cm -> m, as the loader does
+    root = np.asarray(sk["center"], np.float32) * 0.01
+    known = np.ones(joints.shape[:2], bool)
+    p, _ = encode_poses(joints, known, root, DWM23)
+    norm = Normalisation(
+        np.zeros(28, np.float32), np.ones(28, np.float32), p.mean(0), p.std(0) + 1e-3
+    )
+    floor = FloorLoss(DWM23, norm)
+
+    def channels(r):
+        p, m = encode_poses(joints, known, r, DWM23)
+        x = torch.from_numpy(((p - norm.pose_mean) / norm.pose_std).astype(np.float32))[None]
+        return x, torch.from_numpy(m)[None]
+
+    real, mask = channels(root)
+    base = floor(real, real, mask).item()
+    assert base < 0.01  # the real dance keeps its supporting foot down
+    feet = [DWM23.index(n) for n in FOOT_JOINTS]
+    low = root[:, 1] + joints[:, feet, 1].min(1)
+    np.testing.assert_allclose(floor.low(real)[0].numpy(), low, atol=1e-4)
+    hop = root.copy()
+    hop[100::50, 1] += 0.05  # the whole body 5 cm up for one frame, every 2 s
+    hopped, _ = channels(hop)
+    assert floor(hopped, real, mask).item() > base + 0.1
+    mask[:, 100::50] = False  # frames it cannot judge count for nothing
+    assert floor(hopped, real, mask).item() == pytest.approx(base, abs=0.01)
+    with pytest.raises(ConfigError, match="floor_weight"):
+        TrainConfig(floor_weight=-1.0)

@@ -59,6 +59,7 @@ class TrainConfig:
     rhythm_lag: int = 48  # most frames of lag of that autocorrelation
     accel_weight: float = 0.0  # weight of the per-chunk mean-acceleration term (against jitter)
     band_weight: float = 0.0  # weight of the velocity-amplitude-per-frequency-band term
+    floor_weight: float = 0.0  # weight of the lowest foot's vertical change beyond 1 cm a frame
     style_weight: float = 0.0  # weight of the genre critic's cross-entropy (``StyleCritic``)
     genre_balance: float = 0.0  # chunks per genre: 0 by frames, 1 every genre equally often
     genre_weight: float = 0.0  # weight of the auxiliary genre head's cross-entropy
@@ -110,6 +111,7 @@ class TrainConfig:
             "accel_weight",
             "band_weight",
             "style_weight",
+            "floor_weight",
             "max_minutes",
             "genre_balance",
             "genre_weight",

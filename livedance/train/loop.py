@@ -16,6 +16,8 @@ relative bone-length error (``BoneLoss``), plus ``rhythm_weight`` x the error of
 autocorrelation, the metre), plus ``accel_weight`` x the speed term one derivative up
 (``accel_error``: neither jerkier nor smoother than the dance), plus ``band_weight`` x the
 error of the velocity's amplitude per frequency band (``band_error``: no tremble for speed),
+plus ``floor_weight`` x the lowest foot point's vertical change beyond 1 cm a frame (``FloorLoss``:
+the supporting foot stays on the floor),
 plus ``style_weight`` x a frozen genre critic's cross-entropy on the chunk against its song's
 genre (``livedance.train.style``: fitted on the training songs' real motion before the first
 epoch; training batches only, validation measures the rest).
@@ -37,6 +39,7 @@ from livedance.atomic import atomic_path, check_writable_dir
 from livedance.errors import ConfigError, DataError
 from livedance.features import FeatureConfig
 from livedance.model.checkpoint import Normalisation, save_checkpoint
+from livedance.model.ground import FOOT_JOINTS
 from livedance.model.network import (
     DanceModel,
     ModelConfig,
@@ -157,6 +160,39 @@ def accel_error(out: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> 
     to frame (jerky) pays for it as much as one too smooth to move."""
     known = mask[:, 1:] & mask[:, :-1]
     return speed_error(out[:, 1:] - out[:, :-1], target[:, 1:] - target[:, :-1], known)
+
+
+class FloorLoss:
+    """The supporting foot stays on the floor: the squared excess of the lowest foot point's
+    vertical change per frame (root height + the lowest of ``FOOT_JOINTS``' heights) over
+    ``slack`` metres, in units of ``slack``. The training dances move their lowest foot point by
+    at most 0.83 cm a frame in 99% of their frames (4 cm at most); a hop of the whole body, or a
+    toe stabbed down faster, is what the grounder (``livedance.model.ground``) must show as a
+    jump of the body. Works on normalised pose channels (B, T, P) of skeletons with a root;
+    frames where a foot or the root is unknown count for nothing."""
+
+    def __init__(self, skeleton: Skeleton, norm: Normalisation, slack: float = 0.01) -> None:
+        J, D = skeleton.n_joints, skeleton.dim
+        self.active = skeleton.has_root and D == 3
+        self.slack = float(slack)
+        if self.active:
+            feet = [skeleton.index(n) for n in FOOT_JOINTS]
+            self.channels = torch.tensor([J * D + 1] + [j * D + 1 for j in feet])  # root_y, feet y
+            self.mean = torch.from_numpy(norm.pose_mean[self.channels.numpy()].copy())
+            self.std = torch.from_numpy(norm.pose_std[self.channels.numpy()].copy())
+
+    def low(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, T, P) -> (B, T): the lowest foot point's height in metres (the model's frame)."""
+        y = x[..., self.channels] * self.std + self.mean
+        return y[..., 0] + y[..., 1:].min(-1).values
+
+    def __call__(self, out: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        if not self.active or out.shape[1] < 2:
+            return out.new_zeros(())
+        known = mask[..., self.channels].all(-1)
+        known = (known[:, 1:] & known[:, :-1]).to(out.dtype)
+        excess = torch.relu(self.low(out).diff(dim=1).abs() - self.slack) / self.slack
+        return (excess**2 * known).sum() / known.sum().clamp(min=1.0)
 
 
 BAND_EDGES_HZ = (0.0, 1.0, 2.0, 3.0, 4.5, 6.5, 9.0, 12.5)  # band_error's bands (fps 25)
@@ -302,10 +338,11 @@ def sequence_terms(
     mask: torch.Tensor,
     bone_loss: BoneLoss | None,
     rhythm_loss: RhythmLoss | None,
+    floor_loss: FloorLoss | None = None,
 ) -> torch.Tensor:
     """The weighted terms added to the network's own loss, for training and validation alike:
-    bone lengths, rhythm, acceleration and speed per band (each only where its weight is above
-    0)."""
+    bone lengths, rhythm, acceleration, speed per band and the lowest foot's steadiness (each
+    only where its weight is above 0)."""
     total = out.new_zeros(())
     if bone_loss is not None and cfg.bone_weight > 0:
         total = total + cfg.bone_weight * bone_loss(out, target, mask)
@@ -315,6 +352,8 @@ def sequence_terms(
         total = total + cfg.accel_weight * accel_error(out, target, mask)
     if cfg.band_weight > 0:
         total = total + cfg.band_weight * band_error(out, target, mask)
+    if floor_loss is not None and cfg.floor_weight > 0:
+        total = total + cfg.floor_weight * floor_loss(out, target, mask)
     return total
 
 
@@ -338,6 +377,7 @@ def evaluate(
     auto: bool,
     bone_loss: BoneLoss | None = None,
     rhythm_loss: RhythmLoss | None = None,
+    floor_loss: FloorLoss | None = None,
 ) -> float:
     """Mean loss over validation chunks, no noise, the training feedback pattern at phase 0 (the
     rollout schedule's last one, so that every epoch is judged alike)."""
@@ -360,7 +400,7 @@ def evaluate(
                 speed_weight=cfg.speed_weight,
                 speed_lag=cfg.speed_lag,
             )
-            loss = loss + sequence_terms(cfg, out, p[sl], m[sl], bone_loss, rhythm_loss)
+            loss = loss + sequence_terms(cfg, out, p[sl], m[sl], bone_loss, rhythm_loss, floor_loss)
             total += loss.item() * len(f[sl])
             n += len(f[sl])
     model.train()
@@ -417,6 +457,7 @@ def train_model(
     model.train()
     bone_loss = BoneLoss(skeleton, norm)
     rhythm_loss = RhythmLoss(skeleton, norm, cfg.rhythm_lag)
+    floor_loss = FloorLoss(skeleton, norm)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     n_frames = sum(len(d.poses) for d in tr)
     per_epoch = cfg.chunks_per_epoch or max(cfg.batch_size, n_frames // cfg.chunk)
@@ -458,7 +499,7 @@ def train_model(
                 genre=g[0] if g and model_config.genres else None,
                 genre_weight=cfg.genre_weight,
             )
-            loss = loss + sequence_terms(cfg, out, p, m, bone_loss, rhythm_loss)
+            loss = loss + sequence_terms(cfg, out, p, m, bone_loss, rhythm_loss, floor_loss)
             if critic is not None:
                 loss = loss + cfg.style_weight * critic(out, g[0], m)
             opt.zero_grad(set_to_none=True)
@@ -469,7 +510,7 @@ def train_model(
             if bar is not None:
                 bar.update(1)
                 bar.set_description(f"epoch {epoch}/{cfg.epochs} loss {np.mean(losses):.4f}")
-        vloss = evaluate(model, val_chunks, cfg, True, bone_loss, rhythm_loss)
+        vloss = evaluate(model, val_chunks, cfg, True, bone_loss, rhythm_loss, floor_loss)
         history["train"].append(float(np.mean(losses)))
         history["val"].append(vloss)
         history["seconds"].append(time.perf_counter() - start)
