@@ -128,3 +128,13 @@ def test_dancer_holds_generated_bones_to_the_rig(tmp_path: Path, rig: Rig) -> No
     np.testing.assert_allclose(stepped, joints, atol=1e-5)
     loose, _ = load_dancer(path, rigid=False).generate(feats)
     assert tree_lengths(rig, loose).std(0).max() > 1e-3  # random weights stretch bones
+
+
+def test_the_torch_rig_is_the_rig_and_has_a_gradient(rig: Rig, real_poses) -> None:
+    rng = np.random.default_rng(0)
+    noisy = real_poses[:20] + 0.05 * rng.normal(size=real_poses[:20].shape)
+    x = torch.tensor(noisy, dtype=torch.float64, requires_grad=True)
+    out = rig.apply_torch(x)
+    np.testing.assert_allclose(out.detach().numpy(), rig.apply(noisy), atol=1e-5)
+    out[..., 1].min().backward()  # the lowest point, as the floor term takes it
+    assert torch.isfinite(x.grad).all() and x.grad.abs().sum() > 0

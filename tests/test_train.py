@@ -547,6 +547,13 @@ def test_floor_loss_sees_a_hop_of_the_lowest_foot_and_not_the_real_dance(dwm_dir
     hop[100::50, 1] += 0.05  # the whole body 5 cm up for one frame, every 2 s
     hopped, _ = channels(hop)
     assert floor(hopped, real, mask).item() > base + 0.1
+    from livedance.model.rig import fit_rig
+
+    rig = fit_rig(DWM23, joints)
+    rigged = FloorLoss(DWM23, norm, rig=rig)  # the feet where the dancer's rig puts them
+    rig_low = root[:, 1] + rig.apply(joints)[:, feet, 1].min(1)
+    np.testing.assert_allclose(rigged.low(real)[0].numpy(), rig_low, atol=1e-4)
+    assert rigged(hopped, real, mask).item() > rigged(real, real, mask).item() + 0.1
     mask[:, 100::50] = False  # frames it cannot judge count for nothing
     assert floor(hopped, real, mask).item() == pytest.approx(base, abs=0.01)
     with pytest.raises(ConfigError, match="floor_weight"):

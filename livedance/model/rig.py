@@ -138,6 +138,22 @@ class Rig:
         out = pts[..., self.root : self.root + 1, :] + self._paths @ d  # (..., J, D)
         return out.astype(np.float32)
 
+    def apply_torch(self, joints):
+        """``apply`` for a torch tensor (..., J, D), differentiable (training's floor term sees
+        the feet where the rig will put them)."""
+        import torch
+
+        x = joints
+        virt = torch.as_tensor(self._virtual, dtype=x.dtype)
+        pts = torch.cat([x, virt @ x], dim=-2)
+        d = pts[..., self._children, :] - pts[..., self._parents, :]
+        k = self._n_rigid
+        lengths = torch.as_tensor(self.lengths, dtype=x.dtype)[:, None]
+        n = (d[..., :k, :] ** 2).sum(-1, keepdim=True).clamp(min=_EPS**2).sqrt()
+        d = torch.cat([d[..., :k, :] * (lengths / n), d[..., k:, :]], dim=-2)
+        paths = torch.as_tensor(self._paths, dtype=x.dtype)
+        return pts[..., self.root : self.root + 1, :] + paths @ d
+
     def to_dict(self) -> dict:
         """Plain form stored in checkpoints: the edges in placement order and their lengths."""
         return {

@@ -164,27 +164,41 @@ def accel_error(out: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> 
 
 class FloorLoss:
     """The supporting foot stays on the floor: the squared excess of the lowest foot point's
-    vertical change per frame (root height + the lowest of ``FOOT_JOINTS``' heights) over
+    vertical change per frame (root height + the lowest of ``FOOT_JOINTS``' heights, after the
+    rig when one is given: E12's network feet pass, its rigged feet jump 5 cm) over
     ``slack`` metres, in units of ``slack``. The training dances move their lowest foot point by
     at most 0.83 cm a frame in 99% of their frames (4 cm at most); a hop of the whole body, or a
     toe stabbed down faster, is what the grounder (``livedance.model.ground``) must show as a
     jump of the body. Works on normalised pose channels (B, T, P) of skeletons with a root;
     frames where a foot or the root is unknown count for nothing."""
 
-    def __init__(self, skeleton: Skeleton, norm: Normalisation, slack: float = 0.01) -> None:
+    def __init__(
+        self,
+        skeleton: Skeleton,
+        norm: Normalisation,
+        slack: float = 0.01,
+        rig: Rig | None = None,
+    ) -> None:
         J, D = skeleton.n_joints, skeleton.dim
+        self.J, self.D = J, D
         self.active = skeleton.has_root and D == 3
         self.slack = float(slack)
+        self.rig = rig  # with a rig, the feet where the rig puts them (as the dancer shows them)
         if self.active:
-            feet = [skeleton.index(n) for n in FOOT_JOINTS]
-            self.channels = torch.tensor([J * D + 1] + [j * D + 1 for j in feet])  # root_y, feet y
-            self.mean = torch.from_numpy(norm.pose_mean[self.channels.numpy()].copy())
-            self.std = torch.from_numpy(norm.pose_std[self.channels.numpy()].copy())
+            self.feet = [skeleton.index(n) for n in FOOT_JOINTS]
+            self.channels = torch.tensor([J * D + 1] + [j * D + 1 for j in self.feet])
+            self.mean = torch.from_numpy(norm.pose_mean.copy())
+            self.std = torch.from_numpy(norm.pose_std.copy())
 
     def low(self, x: torch.Tensor) -> torch.Tensor:
         """(B, T, P) -> (B, T): the lowest foot point's height in metres (the model's frame)."""
-        y = x[..., self.channels] * self.std + self.mean
-        return y[..., 0] + y[..., 1:].min(-1).values
+        root_y = x[..., self.J * self.D + 1] * self.std[self.J * self.D + 1]
+        root_y = root_y + self.mean[self.J * self.D + 1]
+        n = self.J * self.D
+        joints = (x[..., :n] * self.std[:n] + self.mean[:n]).reshape(*x.shape[:-1], self.J, self.D)
+        if self.rig is not None:
+            joints = self.rig.apply_torch(joints)
+        return root_y + joints[..., self.feet, 1].min(-1).values
 
     def __call__(self, out: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         if not self.active or out.shape[1] < 2:
@@ -457,7 +471,8 @@ def train_model(
     model.train()
     bone_loss = BoneLoss(skeleton, norm)
     rhythm_loss = RhythmLoss(skeleton, norm, cfg.rhythm_lag)
-    floor_loss = FloorLoss(skeleton, norm)
+    rig = rig_for_training(skeleton, train)
+    floor_loss = FloorLoss(skeleton, norm, rig=rig)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     n_frames = sum(len(d.poses) for d in tr)
     per_epoch = cfg.chunks_per_epoch or max(cfg.batch_size, n_frames // cfg.chunk)
@@ -539,7 +554,6 @@ def train_model(
     else:
         best_epoch = epoch
     model.eval()
-    rig = rig_for_training(skeleton, train)
     return TrainResult(
         model, norm, history, best_epoch, epoch, time.perf_counter() - start, stopped, rig
     )
