@@ -6,21 +6,22 @@ forcing, the fed-back pose alternates between ``teacher_frames`` frames of groun
 ``free_frames`` frames of the model's own output (at a random phase per batch), with Gaussian
 noise on every fed-back pose; a rollout schedule (``free_frames_end``, ``chunk_end``,
 ``grow_epochs``) lengthens the free-running stretches and the chunks epoch by epoch, as Dance
-Revolution's curriculum does; with ``burn_in`` every chunk after the warm-up starts from the state
-the network reaches dancing the ``burn_in`` frames before it on its own (no gradient), so it
-learns from the states of long streams, not only from fresh ones. The loss is MSEM (masked MSE) of the pose channels, plus
-``velocity_weight`` x the MSEM of their frame-to-frame differences, plus ``speed_weight`` x the
-relative error of each channel's mean speed over the chunk (the change over ``speed_lag``
-frames; direction-free: a frozen mean pose cannot hide in it), plus ``bone_weight`` x the
-relative bone-length error (``BoneLoss``), plus ``rhythm_weight`` x the error of how the joint speed repeats over the chunk (``RhythmLoss``: its
+Revolution's curriculum does; with ``burn_in`` every chunk after the warm-up starts from the
+state the network reaches dancing the ``burn_in`` frames before it on its own (no gradient), so
+it learns from the states of long streams, not only from fresh ones. The loss is MSEM (masked
+MSE) of the pose channels, plus ``velocity_weight`` x the MSEM of their frame-to-frame
+differences, plus ``speed_weight`` x the relative error of each channel's mean speed over the
+chunk (the change over ``speed_lag`` frames; direction-free: a frozen mean pose cannot hide in
+it), plus ``bone_weight`` x the relative bone-length error (``BoneLoss``), plus
+``rhythm_weight`` x the error of how the joint speed repeats over the chunk (``RhythmLoss``: its
 autocorrelation, the metre), plus ``accel_weight`` x the speed term one derivative up
-(``accel_error``: neither jerkier nor smoother than the dance), plus ``band_weight`` x the
-error of the velocity's amplitude per frequency band (``band_error``: no tremble for speed),
-plus ``floor_weight`` x the lowest foot point's vertical change beyond 1 cm a frame (``FloorLoss``:
-the supporting foot stays on the floor),
-plus ``style_weight`` x a frozen genre critic's cross-entropy on the chunk against its song's
-genre (``livedance.train.style``: fitted on the training songs' real motion before the first
-epoch; training batches only, validation measures the rest).
+(``accel_error``: neither jerkier nor smoother than the dance), plus ``band_weight`` x the error
+of the velocity's amplitude per frequency band (``band_error``: no tremble for speed), plus
+``floor_weight`` x the lowest foot point's vertical change beyond 1 cm a frame, on the feet
+where the rig puts them (``FloorLoss``: the supporting foot stays on the floor), plus
+``style_weight`` x a frozen genre critic's cross-entropy on the chunk against its song's genre
+(``livedance.train.style``: fitted on the training songs' real motion before the first epoch;
+training batches only, validation measures the rest).
 Adam, validation loss per epoch, early stopping on it (best weights kept), a time cap.
 Statistics for normalisation come from the training split only and go into the checkpoint.
 """

@@ -12,8 +12,9 @@ moves like a waltz to the critic costs little in a waltz, whatever its frame-by-
 The features of a chunk of ``window`` frames (all differentiable, ``features``):
 
 - the log mean and log spread of the mean joint speed, of the feet's, the hands' and the head's;
-- the log mean and log spread of the root's travel speed and turn rate (a waltz travels and
-  turns around the floor, a rumba stays on its spot);
+- the log mean and log spread of the root's step length and turn per frame, each taken from
+  its training mean (the channels are normalised: ``x * std`` is the value less its mean; a
+  waltz travels and turns around the floor, a rumba stays on its spot);
 - the autocorrelation of the mean joint speed at lags 1 .. ``window // 2`` (the metre).
 """
 
@@ -72,7 +73,7 @@ class StyleCritic:
             feats += self._log_stats(speed[..., idx].mean(-1))
         if self.root:
             r = x[..., self.J * self.D : self.J * self.D + 4]  # root_dx, root_y, root_dz, dyaw
-            travel = (r[..., 0] ** 2 + r[..., 2] ** 2 + 1e-10).sqrt()
+            travel = (r[..., 0] ** 2 + r[..., 2] ** 2 + 1e-10).sqrt()  # from the mean step
             feats += self._log_stats(travel) + self._log_stats(r[..., 3].abs())
         d = s - s.mean(1, keepdim=True)
         var = (d * d).sum(1) + 1e-10
