@@ -53,7 +53,7 @@ from livedance.model.rig import Rig, rig_for_training
 from livedance.model.sampling import context_indices, fit_genre_estimator, music_context
 from livedance.skeleton import Skeleton
 from livedance.train.config import RunConfig, TrainConfig
-from livedance.train.style import StyleCritic
+from livedance.train.style import StyleCritic, autocorrelation, joint_speeds
 
 STD_FLOOR = 1e-3
 
@@ -135,15 +135,11 @@ class RhythmLoss:
         """Mean joint speed per frame step (B, T-1), in skeleton units per frame."""
         B, T, _ = x.shape
         j = (x[..., : self.J * self.D] * self.std).reshape(B, T, self.J, self.D)
-        step = j[:, 1:] - j[:, :-1]
-        return ((step * step).sum(-1) + 1e-8).sqrt().mean(-1)
+        return joint_speeds(j, eps=1e-8).mean(-1)
 
     def autocorrelation(self, s: torch.Tensor) -> torch.Tensor:
         """(B, N) -> (B, lags): at lags 2, 4, ... below N, of the centred series."""
-        d = s - s.mean(1, keepdim=True)
-        var = (d * d).sum(1) + 1e-6
-        lags = range(2, min(self.max_lag, s.shape[1] - 1) + 1, 2)
-        return torch.stack([(d[:, lag:] * d[:, :-lag]).sum(1) / var for lag in lags], 1)
+        return autocorrelation(s, range(2, min(self.max_lag, s.shape[1] - 1) + 1, 2), eps=1e-6)
 
     def __call__(self, out: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         if out.shape[1] < 6:

@@ -34,6 +34,24 @@ HOP = 5  # frames between the real windows it is fitted on
 EPS = 1e-4  # floor inside the logarithms (skeleton units per frame)
 
 
+def joint_speeds(joints: torch.Tensor, eps: float = 1e-10) -> torch.Tensor:
+    """(B, T, J, D) joint positions -> (B, T-1, J): each joint's step length per frame."""
+    step = joints[:, 1:] - joints[:, :-1]
+    return ((step * step).sum(-1) + eps).sqrt()
+
+
+def autocorrelation(s: torch.Tensor, lags: range, eps: float = 1e-10) -> torch.Tensor:
+    """(B, N) -> (B, len(lags)): the autocorrelation of each centred series at ``lags``; a lag of
+    N or more (nothing to compare) gives 0."""
+    d = s - s.mean(1, keepdim=True)
+    var = (d * d).sum(1) + eps
+    n = d.shape[1]
+    ac = [
+        (d[:, lag:] * d[:, :-lag]).sum(1) / var if lag < n else d.new_zeros(len(d)) for lag in lags
+    ]
+    return torch.stack(ac, 1)
+
+
 class StyleCritic:
     """Frozen genre critic over chunks of ``window`` frames of normalised pose channels."""
 
@@ -64,9 +82,7 @@ class StyleCritic:
         """(B, T, P) normalised pose channels -> (B, n_features), over the last ``window`` frames."""
         x = x[:, -self.window :] * self.std
         B, T, _ = x.shape
-        j = x[..., : self.J * self.D].reshape(B, T, self.J, self.D)
-        step = j[:, 1:] - j[:, :-1]
-        speed = ((step * step).sum(-1) + 1e-10).sqrt()  # (B, T-1, J)
+        speed = joint_speeds(x[..., : self.J * self.D].reshape(B, T, self.J, self.D))
         s = speed.mean(-1)
         feats = self._log_stats(s)
         for idx in self.groups:
@@ -75,12 +91,8 @@ class StyleCritic:
             r = x[..., self.J * self.D : self.J * self.D + 4]  # root_dx, root_y, root_dz, dyaw
             travel = (r[..., 0] ** 2 + r[..., 2] ** 2 + 1e-10).sqrt()  # from the mean step
             feats += self._log_stats(travel) + self._log_stats(r[..., 3].abs())
-        d = s - s.mean(1, keepdim=True)
-        var = (d * d).sum(1) + 1e-10
-        n = d.shape[1]
-        ac = [(d[:, lag:] * d[:, :-lag]).sum(1) / var for lag in range(1, self.lags + 1) if lag < n]
-        ac += [d.new_zeros(B)] * (self.lags - len(ac))
-        return torch.cat([torch.stack(feats, 1), torch.stack(ac, 1)], 1)
+        ac = autocorrelation(s, range(1, self.lags + 1))
+        return torch.cat([torch.stack(feats, 1), ac], 1)
 
     def logits(self, x: torch.Tensor) -> torch.Tensor:
         return ((self.features(x) - self.mean) / self.scale) @ self.weight + self.bias
