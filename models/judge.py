@@ -1,11 +1,11 @@
-"""Judge a candidate sampling model quickly, as the model card's E rows (E1-E21) were judged.
+"""Judge a candidate sampling model quickly, as the model card's E rows (E1-E25) were judged.
 
     .venv/bin/python models/judge.py CHECKPOINT [TEMPERATURE]
 
 Prints, with the library's own measurements (seed 0): the motion genre classifier's label of the
 generated dance of each of the 12 held-out songs (validation then test; trained on the train
-split's real dances), each song's mean joint speed against its real dance's, the strongest repeat
-of each song's joint speed (a loop of the network's own shows as the same lag on every song),
+split's real dances), each song's mean joint speed against its real dance's and its lowest 10-s
+window (a song the network falls still on), the strongest repeat of each song's joint speed (a loop of the network's own shows as the same lag on every song),
 where the power of the joint velocities lies on the first test song (a tremble shows at 5-8 Hz),
 the test split's FID_k, FID_g, speed, jerk, diversity, scoreRatios and beat alignment, the
 genre-switch delays of the held-out chains, and the 10-s windows of one 10-minute chain of the
@@ -31,6 +31,7 @@ from livedance.model.dancer import load_dancer  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data" / "dwm"
 FPS = 25.0
+STILL = 0.3  # a song's lowest 10-s window below this share of the real speed: it stills
 
 
 def velocity_power(poses: np.ndarray, bands) -> list[float]:
@@ -40,6 +41,17 @@ def velocity_power(poses: np.ndarray, bands) -> list[float]:
     power = np.abs(np.fft.rfft(v - v.mean(0), axis=0)) ** 2
     freq = np.fft.rfftfreq(len(v), 1.0 / FPS)
     return [float(power[(freq >= lo) & (freq < hi)].sum() / power.sum()) for lo, hi in bands]
+
+
+def lowest_window(generated: np.ndarray, real: np.ndarray, seconds: float = 10.0) -> float:
+    """The lowest ratio of generated to real mean joint speed over the song's 10-s windows: a
+    network that falls into stillness on a song (and stays there) shows a few hundredths."""
+    g, r = joint_speed(generated, FPS), joint_speed(real, FPS)
+    w = int(seconds * FPS)
+    n = max(1, len(g) // w)
+    return float(
+        min(g[k * w : (k + 1) * w].mean() / r[k * w : (k + 1) * w].mean() for k in range(n))
+    )
 
 
 def loop_peak(poses: np.ndarray, skeleton) -> tuple[int, float]:
@@ -75,6 +87,10 @@ def main() -> None:
         joint_speed(x, FPS).mean() / joint_speed(s.poses, FPS).mean() for x, s in zip(dances, held)
     ]
     print("speed x per song:", " ".join(f"{r:.2f}" for r in ratios), f"mean {np.mean(ratios):.2f}")
+    lows = [lowest_window(x, s.poses) for x, s in zip(dances, held)]
+    stills = [s.name.removeprefix("DANCE_") for s, v in zip(held, lows) if v < STILL]
+    print("lowest 10-s window x per song:", " ".join(f"{v:.2f}" for v in lows),
+          f"| stills (below {STILL:g}x): {len(stills)} {' '.join(stills)}")  # fmt: skip
     peaks = [loop_peak(x, train[0].skeleton) for x in dances]
     real_peaks = [loop_peak(s.poses, train[0].skeleton)[1] for s in held]
     print("speed loop (lag: autocorrelation) per song:",
