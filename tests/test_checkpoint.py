@@ -10,7 +10,7 @@ import torch
 
 from livedance.errors import CheckpointError
 from livedance.features import FeatureConfig
-from livedance.model import DEFAULT_MODEL, SAMPLING_MODEL
+from livedance.model import DEFAULT_MODEL, DETERMINISTIC_MODEL, SAMPLING_MODEL
 from livedance.model.checkpoint import Normalisation, load_checkpoint, save_checkpoint
 from livedance.model.dancer import load_dancer
 from livedance.model.network import DanceModel, ModelConfig
@@ -70,7 +70,7 @@ def _same(a: object, b: object, where: str = "") -> int:
     return 0
 
 
-@pytest.mark.parametrize("which", ["tiny", "default", "sampling"])
+@pytest.mark.parametrize("which", ["tiny", "deterministic", "sampling"])
 def test_the_torch_free_reader_reads_what_torch_load_reads(tmp_path: Path, which: str) -> None:
     from livedance.model import torchzip
 
@@ -86,7 +86,7 @@ def test_the_torch_free_reader_reads_what_torch_load_reads(tmp_path: Path, which
         raw["extra"]["slice"] = torch.arange(10, dtype=torch.float64)[3:7]  # offset 3
         torch.save(raw, path)
     else:
-        path = DEFAULT_MODEL if which == "default" else SAMPLING_MODEL
+        path = DETERMINISTIC_MODEL if which == "deterministic" else SAMPLING_MODEL
         if not path.is_file():
             pytest.skip(f"{path} not present")
     assert _same(torchzip.load(path), torch.load(path, weights_only=True)) >= 20
@@ -326,16 +326,19 @@ def test_shipped_model_dances() -> None:
         assert np.isfinite(joints).all() and np.isfinite(root).all()
         assert np.abs(joints).max() < 3.0  # metres, root-relative
         assert np.abs(np.diff(joints, axis=0)).mean() > 1e-4  # it moves
+        # the default is the sampling model: the same seed, the same dance; another, another
+        assert DEFAULT_MODEL == SAMPLING_MODEL and dancer.samples
         again, _ = dancer.generate(feats)
         np.testing.assert_array_equal(again, joints)
-        # the sampling model shipped beside the default: seeds give other dances
-        sampler = load_dancer(SAMPLING_MODEL)
-        assert sampler.samples and SAMPLING_MODEL.stat().st_size < 8 * 2**20
-        a, _ = sampler.generate(feats)
-        b, _ = sampler.generate(feats)
-        c, _ = sampler.generate(feats, seed=1)
+        other, _ = dancer.generate(feats, seed=1)
+        assert np.abs(other - joints).mean() > 1e-4
+        # the paper's deterministic model ships beside it, and has no draws
+        paper = load_dancer(DETERMINISTIC_MODEL)
+        assert not paper.samples and DETERMINISTIC_MODEL.stat().st_size < 8 * 2**20
+        a, _ = paper.generate(feats)
+        b, _ = paper.generate(feats, seed=1)
         np.testing.assert_array_equal(a, b)
-        assert np.isfinite(a).all() and np.abs(c - a).mean() > 1e-4
+        assert np.isfinite(a).all() and np.abs(np.diff(a, axis=0)).mean() > 1e-4
     finally:
         torch.set_num_threads(before)
 
@@ -368,3 +371,20 @@ def test_non_finite_weights_are_refused_when_loaded(tmp_path, value):
     wav = write_wav(tmp_path / "a.wav", music(2.0, 22050), 22050)
     r = run_cli("replay", str(wav), "--model", str(tmp_path / "bad.pt"), "--quiet")
     assert "holds non-finite weights" in one_error_line(r) and "bad.pt" in r.stderr
+
+
+@pytest.mark.skipif(not SAMPLING_MODEL.is_file(), reason="shipped model not present")
+def test_the_default_model_is_what_make_train_builds() -> None:
+    """The shipped sampling checkpoint records the settings of ``configs/lstm-sa-sampling.toml``
+    (what ``make train`` reads), a fixed number of epochs that all ran, so that the config, not
+    the machine's speed, decides the model."""
+    import dataclasses
+
+    from livedance.train.config import load_config
+
+    run = load_config(SAMPLING_MODEL.parents[1] / "configs" / "lstm-sa-sampling.toml")
+    ck = load_checkpoint(SAMPLING_MODEL, reader="numpy")
+    assert ck.training["train_config"] == dataclasses.asdict(run.train)
+    assert ck.training["stopped"] == "epochs" and ck.training["epochs_run"] == run.train.epochs
+    built = run.model_config(ck.config.n_features, ck.config.pose_dim)  # sizes from the data
+    assert built == ck.config

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from livedance.model import DEFAULT_MODEL
+from livedance.model import DEFAULT_MODEL, DETERMINISTIC_MODEL
 from livedance.model.dancer import load_dancer
 from livedance.model.faststep import FAST_ARCHS, FastStep, fast_step_for
 from livedance.model.network import DanceModel, ModelConfig
@@ -72,10 +72,11 @@ def test_state_is_fixed_size_and_other_archs_have_no_fast_step() -> None:
             FastStep(DanceModel(ModelConfig(arch=arch)))
 
 
-def test_shipped_dancer_fast_and_torch_paths_agree() -> None:
+@pytest.mark.parametrize("path", [DEFAULT_MODEL, DETERMINISTIC_MODEL], ids=["default", "paper"])
+def test_shipped_dancer_fast_and_torch_paths_agree(path) -> None:
     feats = np.random.default_rng(1).normal(size=(150, 28)).astype(np.float32)
-    fast = load_dancer(DEFAULT_MODEL)
-    slow = load_dancer(DEFAULT_MODEL, fast=False)
+    fast = load_dancer(path)
+    slow = load_dancer(path, fast=False)
     assert fast.fast is not None and slow.fast is None
     a, ra = fast.generate(feats)
     b, rb = slow.generate(feats)

@@ -16,8 +16,8 @@ from livedance.run.gate import DEFAULT_GATE_DB as GATE_DB
 from livedance.run.hooks import PoseChain
 
 FPS = 25.0
-# the shipped model (the deterministic one while a newer default is not trained yet)
-MODEL = DEFAULT_MODEL if DEFAULT_MODEL.exists() else DEFAULT_MODEL.with_name("lstm-sa-dwm23.pt")
+# the shipped default, the sampling LSTM-SA, at its default temperature and seed
+MODEL = DEFAULT_MODEL
 
 
 def test_the_cli_default_is_the_gates():

@@ -13,8 +13,8 @@ from livedance.model.ground import FOOT_JOINTS, Grounder, foot_heights
 from livedance.skeleton import COCO18, DWM23
 
 FPS = 25.0
-# the shipped model (the deterministic one while a newer default is not trained yet)
-MODEL = DEFAULT_MODEL if DEFAULT_MODEL.exists() else DEFAULT_MODEL.with_name("lstm-sa-dwm23.pt")
+# the shipped default, the sampling LSTM-SA, at its default temperature and seed
+MODEL = DEFAULT_MODEL
 MEDIAN_M, P90_M = 0.03, 0.08  # the limits on the lowest foot's height above the floor
 STEP_M = 0.025  # most the floor may move in one frame (0.6 m/s): no visible jump
 

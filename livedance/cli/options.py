@@ -101,8 +101,8 @@ def add_model(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--model",
         metavar="PATH",
-        help="checkpoint (default: models/lstm-sa-dwm23.pt; the sampling model: "
-        "models/lstm-sa-sampling-dwm23.pt)",
+        help="checkpoint (default: models/lstm-sa-sampling-dwm23.pt, the sampling LSTM-SA; "
+        "the paper's deterministic one: models/lstm-sa-dwm23.pt)",
     )
 
 

@@ -129,7 +129,7 @@ def train_study_scorer(
     return model
 
 
-SHIPPED = "lstm-sa (shipped, make train)"
+SHIPPED = "lstm-sa (full budget)"
 PAPER_ORDER_TEXT = "LSTM-SA > LSTM > AM > CNN > SA"
 TABLE2_KEYS: tuple[str, ...] = report.SIM_KEYS  # M2, M1, a=0.5, a=0.7, a=0.9
 
@@ -328,14 +328,14 @@ def results_command(args: argparse.Namespace) -> int:
             raise OutputError(f"cannot create {d}: {err}") from None
     started = time.perf_counter()
     paths = train_study(args.data, models_dir, args.minutes, args.jobs, args.retrain)
-    from livedance.model import DEFAULT_MODEL
+    from livedance.model import DETERMINISTIC_MODEL
 
-    if DEFAULT_MODEL.is_file():
+    if DETERMINISTIC_MODEL.is_file():  # Table 2 is the paper's deterministic model's
         try:
-            load_dancer(DEFAULT_MODEL)
-            paths[SHIPPED] = DEFAULT_MODEL
+            load_dancer(DETERMINISTIC_MODEL)
+            paths[SHIPPED] = DETERMINISTIC_MODEL
         except LivedanceError as err:
-            print(f"leaving out the shipped model: {err}")
+            print(f"leaving out the full-budget model: {err}")
     torch.set_num_threads(max(1, args.jobs))
     train_cfg = budget_config("lstm-sa", PAPER_LOOKBACK, args.minutes).train
     seqs = load_dataset(args.data)
@@ -480,9 +480,9 @@ def build_report(
     add(_table2(results, archs + shipped) + "\n")
     if shipped:
         add(
-            f"'{SHIPPED}' is `models/lstm-sa-dwm23.pt`, trained by `make train` with the full "
-            "budget of `configs/lstm-sa.toml` on the same split; it is not part of the ordering "
-            "below.\n"
+            f"'{SHIPPED}' is `models/lstm-sa-dwm23.pt`, the paper's deterministic LSTM-SA trained "
+            "with the full budget of `configs/lstm-sa.toml` on the same split (the default model "
+            "before the sampling LSTM-SA); it is not part of the ordering below.\n"
         )
     add("Paper's ordering: " + PAPER_ORDER_TEXT + ". Ours (test, by scoreRatio):\n")
     for key in TABLE2_KEYS:

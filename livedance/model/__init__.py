@@ -11,7 +11,7 @@ from pathlib import Path
 DETERMINISTIC_MODEL: Path = Path(__file__).resolve().parents[2] / "models" / "lstm-sa-dwm23.pt"
 """The deterministic LSTM-SA (the paper's model; models/README.md)."""
 SAMPLING_MODEL: Path = DETERMINISTIC_MODEL.with_name("lstm-sa-sampling-dwm23.pt")
-"""The sampling LSTM-SA (``make train``; models/README.md): livelier, but it fails the
-rest-in-silence and grounding checks the default passes, so it is not the default yet."""
-DEFAULT_MODEL: Path = DETERMINISTIC_MODEL
+"""The sampling LSTM-SA (``make train``; models/README.md): it samples its dance, hears the
+song's genre and rhythm, rests in silence and keeps its feet on the floor."""
+DEFAULT_MODEL: Path = SAMPLING_MODEL
 """What every command uses without ``--model``."""
