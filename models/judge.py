@@ -1,4 +1,4 @@
-"""Judge a candidate sampling model quickly, as the model card's E rows (E1-E25) were judged.
+"""Judge a candidate sampling model quickly, as the model card's E rows (E1-E30) were judged.
 
     .venv/bin/python models/judge.py CHECKPOINT [TEMPERATURE]
 
