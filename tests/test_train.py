@@ -554,6 +554,12 @@ def test_floor_loss_sees_a_hop_of_the_lowest_foot_and_not_the_real_dance(dwm_dir
     rig_low = root[:, 1] + rig.apply(joints)[:, feet, 1].min(1)
     np.testing.assert_allclose(rigged.low(real)[0].numpy(), rig_low, atol=1e-4)
     assert rigged(hopped, real, mask).item() > rigged(real, real, mask).item() + 0.1
+    knee = DWM23.index("knee_a") * DWM23.dim + 1
+    kneeless = mask.clone()
+    kneeless[:, 100::50, knee] = False  # a knee places the rigged foot: its frames are unjudged
+    assert floor(hopped, real, kneeless).item() > base + 0.1  # the network's own feet: judged
+    rigged_base = rigged(real, real, mask).item()
+    assert rigged(hopped, real, kneeless).item() == pytest.approx(rigged_base, abs=0.01)
     mask[:, 100::50] = False  # frames it cannot judge count for nothing
     assert floor(hopped, real, mask).item() == pytest.approx(base, abs=0.01)
     with pytest.raises(ConfigError, match="floor_weight"):

@@ -183,19 +183,21 @@ class FloorLoss:
         self.rig = rig  # with a rig, the feet where the rig puts them (as the dancer shows them)
         if self.active:
             self.feet = [skeleton.index(n) for n in FOOT_JOINTS]
-            self.channels = torch.tensor([J * D + 1] + [j * D + 1 for j in self.feet])
+            # the channels a frame needs to be judged: the root's height and the feet's, or,
+            # through the rig (which places the feet from the pelvis outwards), every joint's
+            joints = range(J * D) if rig is not None else [j * D + 1 for j in self.feet]
+            self.channels = torch.tensor([J * D + 1, *joints])
             self.mean = torch.from_numpy(norm.pose_mean.copy())
             self.std = torch.from_numpy(norm.pose_std.copy())
 
     def low(self, x: torch.Tensor) -> torch.Tensor:
         """(B, T, P) -> (B, T): the lowest foot point's height in metres (the model's frame)."""
-        root_y = x[..., self.J * self.D + 1] * self.std[self.J * self.D + 1]
-        root_y = root_y + self.mean[self.J * self.D + 1]
         n = self.J * self.D
-        joints = (x[..., :n] * self.std[:n] + self.mean[:n]).reshape(*x.shape[:-1], self.J, self.D)
+        y = x * self.std + self.mean
+        joints = y[..., :n].reshape(*x.shape[:-1], self.J, self.D)
         if self.rig is not None:
             joints = self.rig.apply_torch(joints)
-        return root_y + joints[..., self.feet, 1].min(-1).values
+        return y[..., n + 1] + joints[..., self.feet, 1].min(-1).values
 
     def __call__(self, out: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         if not self.active or out.shape[1] < 2:
