@@ -5,12 +5,13 @@
 Prints, with the library's own measurements (seed 0): the motion genre classifier's label of the
 generated dance of each of the 12 held-out songs (validation then test; trained on the train
 split's real dances), each song's mean joint speed against its real dance's and its lowest 10-s
-window (a song the network falls still on), the strongest repeat of each song's joint speed (a loop of the network's own shows as the same lag on every song),
-where the power of the joint velocities lies on the first test song (a tremble shows at 5-8 Hz),
-the test split's FID_k, FID_g, speed, jerk, diversity, scoreRatios and beat alignment, the
-genre-switch delays of the held-out chains, and the 10-s windows of one 10-minute chain of the
-test songs (from the first) against the training dances' mean joint speed. ``livedance eval
---model`` gives the full report; this is the short one for comparing training runs.
+window (a song the network falls still on), the strongest repeat of each song's joint speed (a
+loop of the network's own shows as the same lag on every song), where the power of the joint
+velocities lies on the first test song (a tremble shows at 5-8 Hz), the test split's FID_k,
+FID_g, speed, jerk, diversity, scoreRatios and beat alignment, the genre-switch delays of the
+held-out chains, and the 10-s windows of one 10-minute chain of the test songs (from the first)
+against the training dances' mean joint speed. ``livedance eval --model`` gives the full report;
+this is the short one for comparing training runs.
 """
 
 from __future__ import annotations

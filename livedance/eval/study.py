@@ -129,7 +129,7 @@ def train_study_scorer(
     return model
 
 
-SHIPPED = "lstm-sa (full budget)"
+FULL_BUDGET = "lstm-sa (full budget)"
 PAPER_ORDER_TEXT = "LSTM-SA > LSTM > AM > CNN > SA"
 TABLE2_KEYS: tuple[str, ...] = report.SIM_KEYS  # M2, M1, a=0.5, a=0.7, a=0.9
 
@@ -333,7 +333,7 @@ def results_command(args: argparse.Namespace) -> int:
     if DETERMINISTIC_MODEL.is_file():  # Table 2 is the paper's deterministic model's
         try:
             load_dancer(DETERMINISTIC_MODEL)
-            paths[SHIPPED] = DETERMINISTIC_MODEL
+            paths[FULL_BUDGET] = DETERMINISTIC_MODEL
         except LivedanceError as err:
             print(f"leaving out the full-budget model: {err}")
     torch.set_num_threads(max(1, args.jobs))
@@ -379,12 +379,12 @@ def results_command(args: argparse.Namespace) -> int:
     for name, path in paths.items():
         trained_on = results[name].training.get("sequences", {}).get("test")
         if trained_on is not None and sorted(trained_on) != sorted(s.name for s in split.test):
-            if name == SHIPPED:
+            if name == FULL_BUDGET:
                 print(f"leaving out {path}: it was trained on another split")
                 del results[name]
                 continue
             raise OutputError(f"{path} was trained on another split; rerun with --retrain")
-    main = SHIPPED if SHIPPED in results else "lstm-sa"
+    main = FULL_BUDGET if FULL_BUDGET in results else "lstm-sa"
     fig_paths = write_figures(
         figures,
         split.test[0],
@@ -442,7 +442,7 @@ def build_report(
     archs = [a for a in ARCH_ORDER if a in results]
     lookbacks = [j.name for j in study_jobs() if j.arch == "lstm-sa" and j.name in results]
     lookbacks.sort(key=lambda n: next(j.lookback for j in study_jobs() if j.name == n))
-    shipped = [SHIPPED] if SHIPPED in results else []
+    full_budget = [FULL_BUDGET] if FULL_BUDGET in results else []
     rel = [Path(os.path.relpath(p, out_md.parent)).as_posix() for p in fig_paths]
     L: list[str] = []
     add = L.append
@@ -477,12 +477,12 @@ def build_report(
         "frames; a: `a*cos(M1) + (1-a)*cos(M2)`. Above 1 means closer to its own song's dance "
         "than to other songs' dances.\n"
     )
-    add(_table2(results, archs + shipped) + "\n")
-    if shipped:
+    add(_table2(results, archs + full_budget) + "\n")
+    if full_budget:
         add(
-            f"'{SHIPPED}' is `models/lstm-sa-dwm23.pt`, the paper's deterministic LSTM-SA trained "
-            "with the full budget of `configs/lstm-sa.toml` on the same split (the default model "
-            "before the sampling LSTM-SA); it is not part of the ordering below.\n"
+            f"'{FULL_BUDGET}' is `models/lstm-sa-dwm23.pt`, the paper's deterministic LSTM-SA "
+            "trained with the full budget of `configs/lstm-sa.toml` on the same split (the default "
+            "model before the sampling LSTM-SA); it is not part of the ordering below.\n"
         )
     add("Paper's ordering: " + PAPER_ORDER_TEXT + ". Ours (test, by scoreRatio):\n")
     for key in TABLE2_KEYS:
@@ -523,7 +523,7 @@ def build_report(
     )
     cols = list(report.FIELD_COLUMNS) + ["learned score"]
     rows = {}
-    for n in archs + shipped + [x for x in lookbacks if x not in archs]:
+    for n in archs + full_budget + [x for x in lookbacks if x not in archs]:
         rows[n] = results[n].rows["test"][report.MODEL]
         rows[f"{n}, wrong song"] = results[n].rows["test"][report.WRONG_SONG]
     rows.update(controls["test"])
@@ -551,7 +551,7 @@ def build_report(
     )
     add("### Motion health verdicts\n")
     truth = controls["test"][report.GROUND_TRUTH]
-    for n in archs + shipped + [x for x in lookbacks if x not in archs]:
+    for n in archs + full_budget + [x for x in lookbacks if x not in archs]:
         add(f"- {n}: " + health_verdict(results[n].rows["test"][report.MODEL], truth))
     add("")
     add("### Does each model follow the music?\n")
@@ -559,7 +559,7 @@ def build_report(
         "A model that follows the music must beat the same model driven by the wrong song "
         "on beat alignment and scoreRatio.\n"
     )
-    for n in archs + shipped + [x for x in lookbacks if x not in archs]:
+    for n in archs + full_budget + [x for x in lookbacks if x not in archs]:
         checks = report.music_checks(results[n].rows["test"])
         add(f"- {n}: " + "; ".join(checks))
     add("")
@@ -590,7 +590,7 @@ def build_report(
         "and the models to within "
         f"{learned_range(controls['test'], results):.3f}.\n"
     )
-    fig_model = SHIPPED if shipped else "lstm-sa"
+    fig_model = FULL_BUDGET if full_budget else "lstm-sa"
     add(f"## Figures ({fig_model}, first test sequence, {split.test[0].name})\n")
     for p in rel:
         add(f"![{Path(p).stem}]({p})\n")
