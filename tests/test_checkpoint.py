@@ -380,11 +380,15 @@ def test_the_default_model_is_what_make_train_builds() -> None:
     the machine's speed, decides the model."""
     import dataclasses
 
-    from livedance.train.config import load_config
+    from livedance.train.config import TrainConfig, load_config
 
     run = load_config(SAMPLING_MODEL.parents[1] / "configs" / "lstm-sa-sampling.toml")
     ck = load_checkpoint(SAMPLING_MODEL, reader="numpy")
-    assert ck.training["train_config"] == dataclasses.asdict(run.train)
+    recorded, want = ck.training["train_config"], dataclasses.asdict(run.train)
+    assert recorded == {k: want[k] for k in recorded}
+    # a setting added after the model was trained is at its default (off) in the config
+    later = [k for k in want if k not in recorded]
+    assert {k: want[k] for k in later} == {k: getattr(TrainConfig(), k) for k in later}
     assert ck.training["stopped"] == "epochs" and ck.training["epochs_run"] == run.train.epochs
     built = run.model_config(ck.config.n_features, ck.config.pose_dim)  # sizes from the data
     assert built == ck.config

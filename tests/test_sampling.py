@@ -83,9 +83,16 @@ def test_context_reference_equals_the_streaming_state_and_is_bounded() -> None:
     np.testing.assert_allclose(c[-1, 16:], (1 - a) * (a ** np.arange(299, -1, -1)) @ x, rtol=1e-5)
 
 
-@pytest.mark.parametrize(("change", "rho"), [(False, 0.0), (True, 0.0), (False, 0.9)])
-def test_fast_sampling_step_equals_the_torch_step_with_the_same_draws(change, rho) -> None:
-    model = _model(**SAMPLING, mixture_change=change, draw_smoothing=rho)
+@pytest.mark.parametrize(
+    ("change", "rho", "to_decoder"),
+    [(False, 0.0, False), (True, 0.0, False), (False, 0.9, False), (False, 0.0, True)],
+)
+def test_fast_sampling_step_equals_the_torch_step_with_the_same_draws(
+    change, rho, to_decoder
+) -> None:
+    model = _model(
+        **SAMPLING, mixture_change=change, draw_smoothing=rho, genre_to_decoder=to_decoder
+    )
     feats = _feats()
     fs = FastStep(model)
     st = fs.init_state()

@@ -564,3 +564,100 @@ def test_floor_loss_sees_a_hop_of_the_lowest_foot_and_not_the_real_dance(dwm_dir
     assert floor(hopped, real, mask).item() == pytest.approx(base, abs=0.01)
     with pytest.raises(ConfigError, match="floor_weight"):
         TrainConfig(floor_weight=-1.0)
+
+
+def test_chunk_streams_carry_each_row_on_through_its_song() -> None:
+    from livedance.train.loop import ChunkStreams, Prepared
+
+    data = [
+        Prepared(
+            f"s{i}",
+            torch.arange(n, dtype=torch.float32)[:, None] + 1000 * i,
+            torch.zeros(n, 3),
+            torch.ones(n, 3, dtype=torch.bool),
+            g,
+        )  # fmt: skip
+        for i, (n, g) in enumerate([(200, "W"), (120, "C")])
+    ]
+    streams = ChunkStreams(data, batch=6, carry=3, genre_ids={"C": 0, "W": 1})
+    rng = np.random.default_rng(0)
+    starts, fresh_seen = [], []
+    for step in range(12):
+        f, p, m, fresh, g = streams.next(10, rng)
+        assert f.shape == (6, 10, 1) and p.shape == (6, 10, 3) and fresh.dtype == torch.bool
+        first = f[:, 0, 0]
+        song = (first // 1000).long()
+        assert torch.equal(g, torch.where(song == 0, 1, 0))  # each row's song's genre
+        if step == 0:
+            assert fresh.all()
+        else:  # a row that is not fresh goes on where its last chunk ended, in the same song
+            prev = starts[-1]
+            assert torch.equal(first[~fresh], prev[~fresh] + 10)
+        # every chunk is whole and from one song
+        assert torch.equal(f[:, -1, 0] - f[:, 0, 0], torch.full((6,), 9.0))
+        starts.append(first)
+        fresh_seen.append(fresh)
+    fresh_all = torch.stack(fresh_seen[1:])
+    # no row dances more than 3 chunks in a row; the staggered rows start afresh at most steps
+    run = torch.zeros(6, dtype=torch.long)
+    for fr in fresh_all:
+        run = torch.where(fr, 0, run + 1)
+        assert (run <= 2).all()
+    assert fresh_all.any(1).float().mean() > 0.5
+
+
+def test_training_carries_the_state_from_chunk_to_chunk(monkeypatch) -> None:
+    from livedance.model.network import DanceModel
+
+    seen = []
+    original = DanceModel.forward
+
+    def spy(self, *args, **kw):
+        st = kw.get("state")
+        seen.append(None if st is None else float(st["enc0"].abs().sum()))
+        return original(self, *args, **kw)
+
+    monkeypatch.setattr(DanceModel, "forward", spy)
+    seqs = dwm_sequences(3)
+    mc = ModelConfig(n_features=28, pose_dim=73, **TINY)
+    res = train_model(seqs[:2], seqs[2:], mc, tiny_train(carry_chunks=4), DWM23, progress=False)
+    assert all(math.isfinite(v) for v in res.history["train"])
+    training = seen[:4]  # 2 batches an epoch, then validation's calls, without a state
+    assert training[0] is None and training[1] is not None and training[1] > 0
+    with pytest.raises(ConfigError, match="carry_chunks"):
+        TrainConfig(carry_chunks=3, burn_in=10)
+    with pytest.raises(ConfigError, match="carry_chunks"):
+        TrainConfig(carry_chunks=-1)
+
+
+def test_envelope_loss_asks_for_the_speed_to_swell_as_the_dance_does() -> None:
+    """A joint that swings to and fro (its speed swells and ebbs every 20 frames) against one
+    that covers the same ground at an even pace, or flickers: both cost, the swing nothing."""
+    from livedance.train.loop import EnvelopeLoss
+
+    J, T = DWM23.n_joints, 75
+    P = J * 3
+    norm = Normalisation(
+        np.zeros(28, np.float32), np.ones(28, np.float32), np.zeros(P, np.float32),
+        np.ones(P, np.float32),
+    )  # fmt: skip
+    loss = EnvelopeLoss(DWM23, norm)
+    t = torch.arange(T, dtype=torch.float32)
+    swing = torch.zeros(1, T, P)
+    swing[0, :, 0] = torch.sin(2 * torch.pi * t / 40)
+    mask = torch.ones(1, T, P, dtype=torch.bool)
+    assert loss(swing, swing, mask).item() == pytest.approx(0.0, abs=1e-9)
+    travel = (swing[0, 1:, 0] - swing[0, :-1, 0]).abs().sum()  # the same ground, evenly
+    even = torch.zeros(1, T, P)
+    even[0, :, 0] = t * travel / (T - 1)
+    flicker = swing.clone()
+    flicker[0, :, 0] += 0.02 * (-1.0) ** t  # the swing trembles frame to frame
+    half = 0.5 * swing  # swells half as much
+    assert loss(even, swing, mask).item() > 0.3
+    assert loss(flicker, swing, mask).item() > 0.1
+    assert 0 < loss(half, swing, mask).item() < loss(even, swing, mask).item()
+    # a chunk with an unknown joint counts for nothing
+    both = torch.cat([swing, swing])
+    known = torch.ones_like(both, dtype=torch.bool)
+    known[1, 30, 5] = False
+    assert loss(torch.cat([swing, even]), both, known).item() == pytest.approx(0.0, abs=1e-9)

@@ -43,6 +43,8 @@ class ModelConfig:
     context_means: bool = False  # the context also carries every feature's weighted mean
     genre_input: int = 0  # > 0 (with context): the model reads the probabilities of this many
     #   genres from a fixed linear estimator over the music context (fitted on the train songs)
+    genre_to_decoder: bool = False  # with genre_input: the decoder reads the genre
+    #   probabilities too, next to the attention context (and the fed-back pose)
     genres: int = 0  # > 0: an auxiliary genre head on the encoder (training only); 0: none
 
     def __post_init__(self) -> None:
@@ -53,6 +55,10 @@ class ModelConfig:
                 raise ValueError(f"{name} must be at least 1, not {getattr(self, name)}")
         if self.genre_input and not self.context:
             raise ValueError("genre_input needs a music context (context > 0)")
+        if self.genre_to_decoder and not (
+            self.genre_input and self.arch in ("lstm-sa", "lstm", "am")
+        ):
+            raise ValueError("genre_to_decoder needs genre_input and an LSTM decoder")
         for name in ("mixtures", "context", "genres", "genre_input"):
             if int(getattr(self, name)) < 0:
                 raise ValueError(f"{name} must not be negative, not {getattr(self, name)}")

@@ -50,7 +50,7 @@ def weight_shapes(cfg: ModelConfig) -> dict[str, tuple[int, ...]]:
         C, G = cfg.context_dim, cfg.genre_input
         shapes.update(genre_w=(C, G), genre_b=(G,), genre_mean=(C,), genre_std=(C,))
     n_enc = cfg.n_features + cfg.context_dim + cfg.genre_input + P
-    n_dec = H + (P if cfg.pose_to_decoder else 0)
+    n_dec = H + (P if cfg.pose_to_decoder else 0) + (cfg.genre_input if cfg.genre_to_decoder else 0)
     for name, n_in, layers in (
         ("encoder", n_enc, cfg.enc_layers),
         ("decoder", n_dec, cfg.dec_layers),

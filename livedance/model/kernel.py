@@ -268,7 +268,8 @@ def run_frames(
     ctx = np.empty(NC, np.float32)
     gp = np.empty(G, np.float32)
     n_head = K * (1 + 2 * P) if K > 0 else P
-    xd = np.empty(H + P if pose_to_decoder else H, np.float32)
+    xd = np.empty(d0x.shape[0], np.float32)  # attention context [, pose] [, genre]
+    n_dp = H + P if pose_to_decoder else H
     keys = np.empty((L, H), np.float32)
     s = np.empty(L, np.float32)
     yr = np.empty(head_b.shape[0], np.float32)
@@ -301,7 +302,9 @@ def run_frames(
             xd[:H] = 0.0
             _attend(r, keys, 0, 0, H, s, xd)
         if pose_to_decoder:
-            xd[H:] = prev
+            xd[H:n_dp] = prev
+        if xd.shape[0] > n_dp:  # the decoder reads the genre probabilities (genre_to_decoder)
+            xd[n_dp:] = gp
         _stack(xd, d0x, d0h, drx, drh, db, dhs, dcs, z)
         yr[:] = head_b
         _addmv(dhs[dhs.shape[0] - 1], head_w, yr)

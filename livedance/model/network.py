@@ -189,6 +189,7 @@ class DanceModel(nn.Module):
         if cfg.arch in ("lstm-sa", "lstm", "am"):
             self.encoder = LSTMStack(n_in, H, cfg.enc_layers)
             n_dec = H + (cfg.pose_dim if cfg.pose_to_decoder else 0)
+            n_dec += cfg.genre_input if cfg.genre_to_decoder else 0
             self.decoder = LSTMStack(n_dec, H, cfg.dec_layers)
             if cfg.arch == "lstm-sa":
                 self.self_attn = SelfAttention(H)
@@ -253,7 +254,8 @@ class DanceModel(nn.Module):
         if cfg.genre_input:
             ctx = music[:, cfg.n_features :]  # (B, C)
             z = ((ctx - self.genre_mean) / self.genre_std) @ self.genre_w + self.genre_b
-            music = torch.cat([music, torch.softmax(z, dim=1)], dim=1)  # (B, F+C+G)
+            genre_p = torch.softmax(z, dim=1)  # (B, G)
+            music = torch.cat([music, genre_p], dim=1)  # (B, F+C+G)
         x = torch.cat([music, prev], dim=1)  # (B, F+C+G+P)
         new: State = {}
         if cfg.arch in ("lstm-sa", "lstm", "am"):
@@ -272,6 +274,8 @@ class DanceModel(nn.Module):
                 ctx = self.drop(ctx)
             if cfg.pose_to_decoder:
                 ctx = torch.cat([ctx, prev], dim=1)  # (B, H+P)
+            if cfg.genre_to_decoder:
+                ctx = torch.cat([ctx, genre_p], dim=1)  # (B, H[+P]+G)
             d, dec = self.decoder.step(ctx, dec_state)  # (B, H)
             y = F.linear(d, self.head.weight, self.head.bias)  # (B, P) or (B, K + 2KP)
             if cfg.genres and self.training:
@@ -356,6 +360,7 @@ class DanceModel(nn.Module):
         state: State | None = None,
         genre: Tensor | None = None,
         genre_weight: float = 0.0,
+        final_state: list[State] | None = None,
     ) -> tuple[Tensor, Tensor | None]:
         """Unroll over a chunk.
 
@@ -374,6 +379,8 @@ class DanceModel(nn.Module):
             state: start state (default: ``init_state``).
             genre: (B,) genre labels for the auxiliary genre head (``genres`` > 0).
             genre_weight: weight of its cross-entropy.
+            final_state: a list that the state after the chunk's last frame is appended to
+                (training that carries a stream on from chunk to chunk, ``train.carry_chunks``).
 
         Returns:
             (output (B, T, P), loss or None). The loss is MSEM of the poses (with a mixture
@@ -408,6 +415,8 @@ class DanceModel(nn.Module):
             if genre is not None and "genre_logits" in st:
                 genre_loss = genre_loss + F.cross_entropy(st.pop("genre_logits"), genre)
             outs.append(y)
+        if final_state is not None:
+            final_state.append(st)
         out = torch.stack(outs, dim=1)  # (B, T, P)
         if targets is None:
             return out, None

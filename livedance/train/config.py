@@ -49,6 +49,8 @@ class TrainConfig:
     chunk_end: int = 0  # ... and the chunk to this many frames (0: ``chunk`` throughout) ...
     grow_epochs: int = 0  # ... linearly over this many epochs after the warm-up
     burn_in: int = 0  # frames the network dances freely (no gradient) before each chunk
+    carry_chunks: int = 0  # each batch row dances this many consecutive chunks of one song,
+    #   its state carried on (detached) from chunk to chunk; 0: every chunk from a fresh state
     warmup_epochs: int = 2  # epochs of pure teacher forcing before auto-conditioning starts
     noise: float = 0.05  # std of Gaussian noise on the fed-back pose (normalised units)
     velocity_weight: float = 1.0  # weight of the frame-difference (velocity) MSEM term
@@ -59,6 +61,7 @@ class TrainConfig:
     rhythm_lag: int = 48  # most frames of lag of that autocorrelation
     accel_weight: float = 0.0  # weight of the per-chunk mean-acceleration term (against jitter)
     band_weight: float = 0.0  # weight of the velocity-amplitude-per-frequency-band term
+    envelope_weight: float = 0.0  # weight of the band term on the mean joint speed's swell
     floor_weight: float = 0.0  # weight of the lowest foot's vertical change beyond 1 cm a frame
     style_weight: float = 0.0  # weight of the genre critic's cross-entropy (``StyleCritic``)
     genre_balance: float = 0.0  # chunks per genre: 0 by frames, 1 every genre equally often
@@ -96,6 +99,7 @@ class TrainConfig:
             "chunk_end",
             "grow_epochs",
             "burn_in",
+            "carry_chunks",
         ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"train.{name} must not be negative")
@@ -110,6 +114,7 @@ class TrainConfig:
             "rhythm_weight",
             "accel_weight",
             "band_weight",
+            "envelope_weight",
             "style_weight",
             "floor_weight",
             "max_minutes",
@@ -127,6 +132,10 @@ class TrainConfig:
                 "train.val_fraction and train.test_fraction must be in [0, 1) and sum below 1"
             )
 
+        if self.carry_chunks and self.burn_in:
+            raise ConfigError("train.carry_chunks and train.burn_in cannot be used together")
+        if self.carry_chunks and (self.grow_epochs or self.chunk_end):
+            raise ConfigError("train.carry_chunks needs a fixed chunk (no rollout schedule)")
         if self.chunk_end and self.chunk_end < self.chunk:
             raise ConfigError(
                 f"train.chunk_end ({self.chunk_end}) is below train.chunk ({self.chunk})"

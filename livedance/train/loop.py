@@ -211,6 +211,30 @@ class FloorLoss:
 BAND_EDGES_HZ = (0.0, 1.0, 2.0, 3.0, 4.5, 6.5, 9.0, 12.5)  # band_error's bands (fps 25)
 
 
+def band_amplitudes(x: torch.Tensor, fps: float = 25.0) -> torch.Tensor:
+    """(B, N, C) series -> (B, bands, C): the amplitude of each channel in the frequency bands
+    ``BAND_EDGES_HZ`` over the series, Hann-windowed (a slow sway stays in its own band)."""
+    n = x.shape[1]
+    freq = torch.fft.rfftfreq(n, d=1.0 / fps)
+    window = torch.hann_window(n, periodic=False, dtype=x.dtype)[None, :, None]
+    edges = BAND_EDGES_HZ
+    member = torch.stack([(freq >= lo) & (freq < hi) for lo, hi in zip(edges, edges[1:])], 1)
+    power = torch.fft.rfft(x * window, dim=1).abs() ** 2  # (B, F, C)
+    return (torch.einsum("bfc,fn->bnc", power, member.to(x.dtype)) + 1e-8).sqrt()
+
+
+def _relative_band_error(bo: torch.Tensor, bt: torch.Tensor, known: torch.Tensor) -> torch.Tensor:
+    """Squared error of band amplitudes (B, bands, C), generated against true, in units of each
+    channel's typical true amplitude over all bands (a band the dance barely uses does not make
+    its error huge), summed over the bands and averaged over the known (B, C) channels."""
+    bt = bt.detach()
+    k = known.unsqueeze(1).to(bo.dtype)  # (B, 1, C)
+    total = (bt.sum(1, keepdim=True) * k).sum(0, keepdim=True)  # (1, 1, C)
+    scale = total / k.sum(0, keepdim=True).clamp(min=1.0) + 1e-3
+    err = ((bo - bt) / scale) ** 2 * k
+    return err.sum() / k.sum().clamp(min=1.0)
+
+
 def band_error(
     out: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, fps: float = 25.0
 ) -> torch.Tensor:
@@ -223,25 +247,35 @@ def band_error(
     if out.shape[1] < 8:
         return out.new_zeros(())
     known = (mask[:, 1:] & mask[:, :-1]).all(1)  # (B, P)
-    freq = torch.fft.rfftfreq(out.shape[1] - 1, d=1.0 / fps)
-    window = torch.hann_window(out.shape[1] - 1, periodic=False, dtype=out.dtype)[None, :, None]
-    edges = BAND_EDGES_HZ
-    member = torch.stack([(freq >= lo) & (freq < hi) for lo, hi in zip(edges, edges[1:])], 1)
-    member = member.to(out.dtype)  # (F, bands): which band each frequency bin falls in
+    bo = band_amplitudes(out[:, 1:] - out[:, :-1], fps)
+    bt = band_amplitudes(target[:, 1:] - target[:, :-1], fps)
+    return _relative_band_error(bo, bt, known)
 
-    def bands(x: torch.Tensor) -> torch.Tensor:  # (B, T, P) -> (B, bands, P) amplitudes
-        v = (x[:, 1:] - x[:, :-1]) * window  # Hann: a slow sway stays in its own band
-        power = torch.fft.rfft(v, dim=1).abs() ** 2  # (B, F, P)
-        return (torch.einsum("bfp,fn->bnp", power, member) + 1e-8).sqrt()
 
-    bo, bt = bands(out), bands(target).detach()
-    k = known.unsqueeze(1).to(out.dtype)  # (B, 1, P)
-    # in units of the channel's typical amplitude over all bands: a band the dance barely uses
-    # does not make its error huge
-    total = (bt.sum(1, keepdim=True) * k).sum(0, keepdim=True)  # (1, 1, P)
-    scale = total / k.sum(0, keepdim=True).clamp(min=1.0) + 1e-3
-    err = ((bo - bt) / scale) ** 2 * k
-    return err.sum() / k.sum().clamp(min=1.0)  # summed over the bands, averaged over channels
+class EnvelopeLoss(RhythmLoss):
+    """How the dance's pace swells and ebbs: the band error (``band_error``'s bands) of the
+    fluctuation of the mean joint speed over the chunk (the speed less its chunk mean),
+    generated against true. A waltz's speed rises and falls slowly with its bars (the
+    evaluation's classifier reads it as a large spread of the speed and a high autocorrelation
+    at lags of 5-15 frames); a dance whose speed flickers from frame to frame, or stays level,
+    pays for it. Chunks with an unknown joint in any frame count for nothing."""
+
+    def __init__(self, skeleton: Skeleton, norm: Normalisation, fps: float = 25.0) -> None:
+        super().__init__(skeleton, norm)
+        self.fps = float(fps)
+
+    def __call__(self, out: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        if out.shape[1] < 9:
+            return out.new_zeros(())
+        known = mask[..., : self.J * self.D].all(-1).all(-1, keepdim=True)  # (B, 1)
+
+        def fluctuation(x: torch.Tensor) -> torch.Tensor:  # (B, T, P) -> (B, T-1, 1)
+            s = self.speed(x)
+            return (s - s.mean(1, keepdim=True)).unsqueeze(-1)
+
+        bo = band_amplitudes(fluctuation(out), self.fps)
+        bt = band_amplitudes(fluctuation(target), self.fps)
+        return _relative_band_error(bo, bt, known)
 
 
 def _masked_stats(x: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -329,6 +363,71 @@ def sample_chunks(
     return torch.stack(f), torch.stack(p), torch.stack(m)
 
 
+class ChunkStreams:
+    """Training batches whose rows are streams (``train.carry_chunks``): each row dances
+    ``carry`` consecutive chunks of one song, then starts afresh at a new draw (the song by
+    ``chunk_weights``, the start uniform), so that the network learns from the states it is in
+    tens of seconds into a stream, as it is live, at no extra cost: only the state after each
+    chunk is carried on, without its gradient. The rows start out at staggered points of their
+    cycles, so that some of them start afresh at every step."""
+
+    def __init__(
+        self,
+        data: list[Prepared],
+        batch: int,
+        carry: int,
+        genre_balance: float = 0.0,
+        genre_ids: dict[str, int] | None = None,
+    ) -> None:
+        self.data, self.batch, self.carry = data, int(batch), int(carry)
+        self.genre_balance, self.genre_ids = genre_balance, genre_ids
+        self.rows: list[list[int] | None] = [None] * self.batch  # [song, next start, chunks left]
+
+    def _draw(self, length: int, rng: np.random.Generator, first: bool) -> list[int]:
+        usable = [i for i, d in enumerate(self.data) if len(d.poses) >= length]
+        if not usable:
+            raise DataError(f"no sequence has the {length} frames a training chunk needs")
+        p = chunk_weights([self.data[i] for i in usable], length, self.genre_balance)
+        i = usable[int(rng.choice(len(usable), p=p))]
+        start = int(rng.integers(0, len(self.data[i].poses) - length + 1))
+        left = int(rng.integers(1, self.carry + 1)) if first else self.carry
+        return [i, start, left]
+
+    def next(self, length: int, rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
+        """The next chunk of every row: (B, L, F), (B, L, P), (B, L, P), the rows that start
+        afresh (B,) bool, and with ``genre_ids`` the rows' genre labels (B,)."""
+        f, p, m, fresh, genres = [], [], [], [], []
+        for r in range(self.batch):
+            row = self.rows[r]
+            new = row is None or row[2] == 0 or row[1] + length > len(self.data[row[0]].poses)
+            if new:
+                row = self.rows[r] = self._draw(length, rng, first=self.rows[r] is None)
+            d, s = self.data[row[0]], row[1]
+            f.append(d.features[s : s + length])
+            p.append(d.poses[s : s + length])
+            m.append(d.mask[s : s + length])
+            fresh.append(new)
+            genres.append(0 if self.genre_ids is None else self.genre_ids.get(d.genre, 0))
+            row[1], row[2] = s + length, row[2] - 1
+        out = (torch.stack(f), torch.stack(p), torch.stack(m), torch.tensor(fresh))
+        if self.genre_ids is not None:
+            return (*out, torch.tensor(genres, dtype=torch.long))
+        return out
+
+
+def carried_state(model: DanceModel, state: dict | None, fresh: torch.Tensor) -> dict | None:
+    """The start state of a batch of streams: the state after the last chunk (detached), with
+    the rows in ``fresh`` (B,) bool back at a fresh stream's state."""
+    if state is None:
+        return None
+    init = model.init_state(len(fresh))
+    out = {}
+    for k, v in state.items():
+        keep = fresh.reshape(-1, *[1] * (v.dim() - 1))
+        out[k] = torch.where(keep, init[k], v.detach())
+    return out
+
+
 def fixed_chunks(
     data: list[Prepared], length: int
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None:
@@ -352,10 +451,11 @@ def sequence_terms(
     bone_loss: BoneLoss | None,
     rhythm_loss: RhythmLoss | None,
     floor_loss: FloorLoss | None = None,
+    envelope_loss: EnvelopeLoss | None = None,
 ) -> torch.Tensor:
     """The weighted terms added to the network's own loss, for training and validation alike:
-    bone lengths, rhythm, acceleration, speed per band and the lowest foot's steadiness (each
-    only where its weight is above 0)."""
+    bone lengths, rhythm, acceleration, speed per band, the lowest foot's steadiness and the
+    speed's swell (each only where its weight is above 0)."""
     total = out.new_zeros(())
     if bone_loss is not None and cfg.bone_weight > 0:
         total = total + cfg.bone_weight * bone_loss(out, target, mask)
@@ -367,6 +467,8 @@ def sequence_terms(
         total = total + cfg.band_weight * band_error(out, target, mask)
     if floor_loss is not None and cfg.floor_weight > 0:
         total = total + cfg.floor_weight * floor_loss(out, target, mask)
+    if envelope_loss is not None and cfg.envelope_weight > 0:
+        total = total + cfg.envelope_weight * envelope_loss(out, target, mask)
     return total
 
 
@@ -391,6 +493,7 @@ def evaluate(
     bone_loss: BoneLoss | None = None,
     rhythm_loss: RhythmLoss | None = None,
     floor_loss: FloorLoss | None = None,
+    envelope_loss: EnvelopeLoss | None = None,
 ) -> float:
     """Mean loss over validation chunks, no noise, the training feedback pattern at phase 0 (the
     rollout schedule's last one, so that every epoch is judged alike)."""
@@ -413,7 +516,9 @@ def evaluate(
                 speed_weight=cfg.speed_weight,
                 speed_lag=cfg.speed_lag,
             )
-            loss = loss + sequence_terms(cfg, out, p[sl], m[sl], bone_loss, rhythm_loss, floor_loss)
+            loss = loss + sequence_terms(
+                cfg, out, p[sl], m[sl], bone_loss, rhythm_loss, floor_loss, envelope_loss
+            )
             total += loss.item() * len(f[sl])
             n += len(f[sl])
     model.train()
@@ -472,6 +577,11 @@ def train_model(
     rhythm_loss = RhythmLoss(skeleton, norm, cfg.rhythm_lag)
     rig = rig_for_training(skeleton, train)
     floor_loss = FloorLoss(skeleton, norm, rig=rig)
+    envelope_loss = EnvelopeLoss(skeleton, norm)
+    streams = None
+    if cfg.carry_chunks:
+        streams = ChunkStreams(tr, cfg.batch_size, cfg.carry_chunks, cfg.genre_balance, genre_ids)
+    carried: dict | None = None
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     n_frames = sum(len(d.poses) for d in tr)
     per_epoch = cfg.chunks_per_epoch or max(cfg.batch_size, n_frames // cfg.chunk)
@@ -491,13 +601,18 @@ def train_model(
         chunk, free = cfg.schedule(epoch)
         losses = []
         for _ in range(steps):
-            f, p, m, *g = sample_chunks(
-                tr, cfg.batch_size, cfg.burn_in + chunk, rng, cfg.genre_balance, genre_ids
-            )
-            start_state = None
+            if streams is not None:  # the rows go on dancing their songs from the last chunk
+                f, p, m, fresh, *g = streams.next(chunk, rng)
+                start_state = carried_state(model, carried, fresh)
+            else:
+                f, p, m, *g = sample_chunks(
+                    tr, cfg.batch_size, cfg.burn_in + chunk, rng, cfg.genre_balance, genre_ids
+                )
+                start_state = None
             if cfg.burn_in and auto:  # the chunk starts from the network's own long rollout
                 start_state = model.run_free(f[:, : cfg.burn_in], cfg.noise)
             f, p, m = f[:, cfg.burn_in :], p[:, cfg.burn_in :], m[:, cfg.burn_in :]
+            final: list = []
             phase = int(rng.integers(0, cfg.teacher_frames + free))
             teacher = teacher_pattern(chunk, cfg, auto, phase, free)
             out, loss = model(
@@ -512,8 +627,12 @@ def train_model(
                 state=start_state,
                 genre=g[0] if g and model_config.genres else None,
                 genre_weight=cfg.genre_weight,
+                final_state=final if streams is not None else None,
             )
-            loss = loss + sequence_terms(cfg, out, p, m, bone_loss, rhythm_loss, floor_loss)
+            carried = final[0] if final else None
+            loss = loss + sequence_terms(
+                cfg, out, p, m, bone_loss, rhythm_loss, floor_loss, envelope_loss
+            )
             if critic is not None:
                 loss = loss + cfg.style_weight * critic(out, g[0], m)
             opt.zero_grad(set_to_none=True)
@@ -524,7 +643,9 @@ def train_model(
             if bar is not None:
                 bar.update(1)
                 bar.set_description(f"epoch {epoch}/{cfg.epochs} loss {np.mean(losses):.4f}")
-        vloss = evaluate(model, val_chunks, cfg, True, bone_loss, rhythm_loss, floor_loss)
+        vloss = evaluate(
+            model, val_chunks, cfg, True, bone_loss, rhythm_loss, floor_loss, envelope_loss
+        )
         history["train"].append(float(np.mean(losses)))
         history["val"].append(vloss)
         history["seconds"].append(time.perf_counter() - start)
