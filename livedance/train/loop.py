@@ -8,7 +8,9 @@ noise on every fed-back pose; a rollout schedule (``free_frames_end``, ``chunk_e
 ``grow_epochs``) lengthens the free-running stretches and the chunks epoch by epoch, as Dance
 Revolution's curriculum does; with ``burn_in`` every chunk after the warm-up starts from the
 state the network reaches dancing the ``burn_in`` frames before it on its own (no gradient), so
-it learns from the states of long streams, not only from fresh ones. The loss is MSEM (masked
+it learns from the states of long streams, not only from fresh ones; with ``carry_chunks`` every
+batch row dances that many consecutive chunks of one song, the state after each carried on to
+the next (``ChunkStreams``: the states of a stream tens of seconds in, at no extra cost). The loss is MSEM (masked
 MSE) of the pose channels, plus ``velocity_weight`` x the MSEM of their frame-to-frame
 differences, plus ``speed_weight`` x the relative error of each channel's mean speed over the
 chunk (the change over ``speed_lag`` frames; direction-free: a frozen mean pose cannot hide in
@@ -19,6 +21,8 @@ autocorrelation, the metre), plus ``accel_weight`` x the speed term one derivati
 of the velocity's amplitude per frequency band (``band_error``: no tremble for speed), plus
 ``floor_weight`` x the lowest foot point's vertical change beyond 1 cm a frame, on the feet
 where the rig puts them (``FloorLoss``: the supporting foot stays on the floor), plus
+``envelope_weight`` x the band error of the mean joint speed's fluctuation (``EnvelopeLoss``: the
+speed swells and ebbs as the dance's does), plus
 ``style_weight`` x a frozen genre critic's cross-entropy on the chunk against its song's genre
 (``livedance.train.style``: fitted on the training songs' real motion before the first epoch;
 training batches only, validation measures the rest).
