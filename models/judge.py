@@ -1,4 +1,4 @@
-"""Judge a candidate sampling model quickly, as the model card's E rows (E1-E30) were judged.
+"""Judge a candidate sampling model quickly, as the model card's runs (E1-E30, F1-F14) were judged.
 
     .venv/bin/python models/judge.py CHECKPOINT [TEMPERATURE]
 
@@ -6,7 +6,8 @@ Prints, with the library's own measurements (seed 0): the motion genre classifie
 generated dance of each of the 12 held-out songs (validation then test; trained on the train
 split's real dances), each song's mean joint speed against its real dance's and its lowest 10-s
 window (a song the network falls still on), the strongest repeat of each song's joint speed (a
-loop of the network's own shows as the same lag on every song), where the power of the joint
+loop of the network's own shows as the same lag on every song), the metre per genre that the
+classifier reads (the spread of the joint speed and its autocorrelation), where the power of the joint
 velocities lies on the first test song (a tremble shows at 5-8 Hz), the test split's FID_k,
 FID_g, speed, jerk, diversity, scoreRatios and beat alignment, the genre-switch delays of the
 held-out chains, and the 10-s windows of one 10-minute chain of the test songs (from the first)
@@ -65,6 +66,20 @@ def loop_peak(poses: np.ndarray, skeleton) -> tuple[int, float]:
     return lag, float(ac[lag - 1])
 
 
+METRE_LAGS = (5, 10, 30)  # lags (frames) of the metre line
+
+
+def metre(dances, skeleton) -> tuple[float, np.ndarray]:
+    """What the classifier reads of the metre, over every 10-s window of some dances: the
+    spread of the mean joint speed (m/s; a waltz's rises and falls with its bars) and its
+    autocorrelation at ``METRE_LAGS`` (a level waltz-like speed with a flickering pace reads as
+    no waltz)."""
+    feats = np.concatenate([G.windows(x, skeleton, FPS)[0] for x in dances])
+    n_stats = feats.shape[1] - G.MAX_LAG
+    ac = feats[:, n_stats:].mean(0)
+    return float(np.exp(feats[:, 1].mean())), np.array([ac[lag - 1] for lag in METRE_LAGS])
+
+
 def main() -> None:
     t0 = time.time()
     path = sys.argv[1]
@@ -97,6 +112,16 @@ def main() -> None:
     print("speed loop (lag: autocorrelation) per song:",
           " ".join(f"{lag}:{v:.2f}" for lag, v in peaks),
           f"median {np.median([v for _, v in peaks]):.2f}, real median {np.median(real_peaks):.2f}")  # fmt: skip
+    sk = train[0].skeleton
+    for g in sorted({s.genre for s in held}):
+        idx = [i for i, s in enumerate(held) if s.genre == g]
+        (gs, ga), (rs, ra) = (
+            metre([d[i] for i in idx], sk) for d in (dances, [s.poses for s in held])
+        )
+        print(f"metre of the {g} songs (speed spread m/s; autocorrelation at lags "
+              f"{', '.join(map(str, METRE_LAGS))}): generated {gs:.2f}",
+              " ".join(f"{v:+.2f}" for v in ga), f"| real {rs:.2f}",
+              " ".join(f"{v:+.2f}" for v in ra))  # fmt: skip
     n_val = len(split.val)
     first = held[n_val]  # the first test song: where the tremble shows in the spectrum
     bands = ((0, 2), (2, 5), (5, 8), (8, 12.6))

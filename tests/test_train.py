@@ -317,6 +317,12 @@ def test_a_sampling_model_with_context_and_genre_head_trains_and_dances(tmp_path
         train_model(seqs[:1], seqs[2:], mc, tiny_train(), DWM23, progress=False)
 
 
+def unit_norm(pose_dim: int) -> Normalisation:
+    """Normalisation that leaves 28 features and ``pose_dim`` pose channels as they are."""
+    ones, zeros = np.ones(pose_dim, np.float32), np.zeros(pose_dim, np.float32)
+    return Normalisation(np.zeros(28, np.float32), np.ones(28, np.float32), zeros, ones)
+
+
 def test_rhythm_loss_sees_the_metre_of_the_motion() -> None:
     """A limb swinging every 12 frames against one swinging every 16: the autocorrelation of the
     joint speed tells them apart; the same swing shifted in phase costs (nearly) nothing."""
@@ -324,10 +330,7 @@ def test_rhythm_loss_sees_the_metre_of_the_motion() -> None:
 
     J, T = DWM23.n_joints, 96
     P = J * 3
-    norm = Normalisation(
-        np.zeros(28, np.float32), np.ones(28, np.float32), np.zeros(P, np.float32),
-        np.ones(P, np.float32),
-    )  # fmt: skip
+    norm = unit_norm(P)
     loss = RhythmLoss(DWM23, norm, max_lag=40)
 
     def swing(period: float, phase: float = 0.0) -> torch.Tensor:
@@ -637,10 +640,7 @@ def test_envelope_loss_asks_for_the_speed_to_swell_as_the_dance_does() -> None:
 
     J, T = DWM23.n_joints, 75
     P = J * 3
-    norm = Normalisation(
-        np.zeros(28, np.float32), np.ones(28, np.float32), np.zeros(P, np.float32),
-        np.ones(P, np.float32),
-    )  # fmt: skip
+    norm = unit_norm(P)
     loss = EnvelopeLoss(DWM23, norm)
     t = torch.arange(T, dtype=torch.float32)
     swing = torch.zeros(1, T, P)
