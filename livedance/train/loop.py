@@ -10,8 +10,8 @@ Revolution's curriculum does; with ``burn_in`` every chunk after the warm-up sta
 state the network reaches dancing the ``burn_in`` frames before it on its own (no gradient), so
 it learns from the states of long streams, not only from fresh ones; with ``carry_chunks`` every
 batch row dances that many consecutive chunks of one song, the state after each carried on to
-the next (``ChunkStreams``: the states of a stream tens of seconds in, at no extra cost). The loss is MSEM (masked
-MSE) of the pose channels, plus ``velocity_weight`` x the MSEM of their frame-to-frame
+the next (``ChunkStreams``: the states of a stream tens of seconds in, at no extra cost). The
+loss is MSEM (masked MSE) of the pose channels, plus ``velocity_weight`` x the MSEM of their frame-to-frame
 differences, plus ``speed_weight`` x the relative error of each channel's mean speed over the
 chunk (the change over ``speed_lag`` frames; direction-free: a frozen mean pose cannot hide in
 it), plus ``bone_weight`` x the relative bone-length error (``BoneLoss``), plus
