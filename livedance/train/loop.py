@@ -12,9 +12,9 @@ it learns from the states of long streams, not only from fresh ones; with ``carr
 batch row dances that many consecutive chunks of one song, the state after each carried on to
 the next (``ChunkStreams``: the states of a stream tens of seconds in, at no extra cost). The
 loss is MSEM (masked MSE) of the pose channels, plus ``velocity_weight`` x the MSEM of their
-frame-to-frame differences, plus ``speed_weight`` x the relative error of each channel's mean speed over the
-chunk (the change over ``speed_lag`` frames; direction-free: a frozen mean pose cannot hide in
-it), plus ``bone_weight`` x the relative bone-length error (``BoneLoss``), plus
+frame-to-frame differences, plus ``speed_weight`` x the relative error of each channel's mean
+speed over the chunk (the change over ``speed_lag`` frames; direction-free: a frozen mean pose
+cannot hide in it), plus ``bone_weight`` x the relative bone-length error (``BoneLoss``), plus
 ``rhythm_weight`` x the error of how the joint speed repeats over the chunk (``RhythmLoss``: its
 autocorrelation, the metre), plus ``accel_weight`` x the speed term one derivative up
 (``accel_error``: neither jerkier nor smoother than the dance), plus ``band_weight`` x the error
