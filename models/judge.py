@@ -1,4 +1,4 @@
-"""Judge a candidate sampling model quickly, as the model card's runs (E1-E30, F1-F14) were judged.
+"""Judge a candidate sampling model quickly, as the model card's runs (E1-E30, F1-F16) were judged.
 
     .venv/bin/python models/judge.py CHECKPOINT [TEMPERATURE]
 
