@@ -1,4 +1,5 @@
-"""Judge a candidate sampling model quickly, as the model card's runs (E1-E30, F1-F16) were judged.
+"""Judge a candidate sampling model quickly, as the model card's runs (E1-E30, F1-F16) were
+judged.
 
     .venv/bin/python models/judge.py CHECKPOINT [TEMPERATURE]
 
@@ -7,8 +8,8 @@ generated dance of each of the 12 held-out songs (validation then test; trained 
 split's real dances), each song's mean joint speed against its real dance's and its lowest 10-s
 window (a song the network falls still on), the strongest repeat of each song's joint speed (a
 loop of the network's own shows as the same lag on every song), the metre per genre that the
-classifier reads (the spread of the joint speed and its autocorrelation), where the power of the joint
-velocities lies on the first test song (a tremble shows at 5-8 Hz), the test split's FID_k,
+classifier reads (the spread of the joint speed and its autocorrelation), where the power of the
+joint velocities lies on the first test song (a tremble shows at 5-8 Hz), the test split's FID_k,
 FID_g, speed, jerk, diversity, scoreRatios and beat alignment, the genre-switch delays of the
 held-out chains, and the 10-s windows of one 10-minute chain of the test songs (from the first)
 against the training dances' mean joint speed. ``livedance eval --model`` gives the full report;
@@ -75,9 +76,9 @@ def metre(dances, skeleton) -> tuple[float, np.ndarray]:
     autocorrelation at ``METRE_LAGS`` (a level waltz-like speed with a flickering pace reads as
     no waltz)."""
     feats = np.concatenate([G.windows(x, skeleton, FPS)[0] for x in dances])
-    n_stats = feats.shape[1] - G.MAX_LAG
-    ac = feats[:, n_stats:].mean(0)
-    return float(np.exp(feats[:, 1].mean())), np.array([ac[lag - 1] for lag in METRE_LAGS])
+    ac = feats[:, -G.MAX_LAG :].mean(0)  # the autocorrelation ends every window's features
+    spread = np.exp(feats[:, 1].mean())  # the second feature: log spread of the mean speed
+    return float(spread), ac[np.array(METRE_LAGS) - 1]
 
 
 def main() -> None:

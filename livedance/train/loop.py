@@ -120,7 +120,22 @@ class BoneLoss:
         return masked_mse(self.lengths(out) / ref, lt / ref, missing == 0)
 
 
-class RhythmLoss:
+class _JointSpeedSeries:
+    """The mean joint speed per frame step of normalised pose channels, for the terms that judge
+    how the pace changes over a chunk (``RhythmLoss``, ``EnvelopeLoss``)."""
+
+    def __init__(self, skeleton: Skeleton, norm: Normalisation) -> None:
+        self.J, self.D = skeleton.n_joints, skeleton.dim
+        self.std = torch.from_numpy(norm.pose_std[: self.J * self.D].copy())
+
+    def speed(self, x: torch.Tensor) -> torch.Tensor:
+        """Mean joint speed per frame step (B, T-1), in skeleton units per frame."""
+        B, T, _ = x.shape
+        j = (x[..., : self.J * self.D] * self.std).reshape(B, T, self.J, self.D)
+        return joint_speeds(j, eps=1e-8).mean(-1)
+
+
+class RhythmLoss(_JointSpeedSeries):
     """How the dance's pace repeats: the squared error of the autocorrelation of the mean joint
     speed over each chunk, at lags ``2, 4, ..., max_lag`` frames, generated against true.
 
@@ -131,15 +146,8 @@ class RhythmLoss:
     """
 
     def __init__(self, skeleton: Skeleton, norm: Normalisation, max_lag: int = 48) -> None:
-        self.J, self.D = skeleton.n_joints, skeleton.dim
-        self.std = torch.from_numpy(norm.pose_std[: self.J * self.D].copy())
+        super().__init__(skeleton, norm)
         self.max_lag = int(max_lag)
-
-    def speed(self, x: torch.Tensor) -> torch.Tensor:
-        """Mean joint speed per frame step (B, T-1), in skeleton units per frame."""
-        B, T, _ = x.shape
-        j = (x[..., : self.J * self.D] * self.std).reshape(B, T, self.J, self.D)
-        return joint_speeds(j, eps=1e-8).mean(-1)
 
     def autocorrelation(self, s: torch.Tensor) -> torch.Tensor:
         """(B, N) -> (B, lags): at lags 2, 4, ... below N, of the centred series."""
@@ -256,7 +264,7 @@ def band_error(
     return _relative_band_error(bo, bt, known)
 
 
-class EnvelopeLoss(RhythmLoss):
+class EnvelopeLoss(_JointSpeedSeries):
     """How the dance's pace swells and ebbs: the band error (``band_error``'s bands) of the
     fluctuation of the mean joint speed over the chunk (the speed less its chunk mean),
     generated against true. A waltz's speed rises and falls slowly with its bars (the
@@ -350,21 +358,31 @@ def sample_chunks(
 ) -> tuple[torch.Tensor, ...]:
     """n random chunks, sequences chosen by ``chunk_weights``: (n, L, F), (n, L, P), (n, L, P),
     and with ``genre_ids`` the chunks' genre labels (n,)."""
+    usable = _usable(data, length)
+    which = rng.choice(len(usable), size=n, p=chunk_weights(usable, length, genre_balance))
+    starts = [(usable[i], int(rng.integers(0, len(usable[i].poses) - length + 1))) for i in which]
+    return _chunk_batch(starts, length, genre_ids)
+
+
+def _usable(data: list[Prepared], length: int) -> list[Prepared]:
+    """The sequences long enough for a chunk of ``length`` frames (a DataError if none is)."""
     usable = [d for d in data if len(d.poses) >= length]
     if not usable:
         raise DataError(f"no sequence has the {length} frames a training chunk needs")
-    which = rng.choice(len(usable), size=n, p=chunk_weights(usable, length, genre_balance))
-    f, p, m = [], [], []
-    for i in which:
-        d = usable[i]
-        s = int(rng.integers(0, len(d.poses) - length + 1))
-        f.append(d.features[s : s + length])
-        p.append(d.poses[s : s + length])
-        m.append(d.mask[s : s + length])
-    if genre_ids is not None:
-        g = torch.tensor([genre_ids.get(usable[i].genre, 0) for i in which], dtype=torch.long)
-        return torch.stack(f), torch.stack(p), torch.stack(m), g
-    return torch.stack(f), torch.stack(p), torch.stack(m)
+    return usable
+
+
+def _chunk_batch(
+    starts: list[tuple[Prepared, int]], length: int, genre_ids: dict[str, int] | None
+) -> tuple[torch.Tensor, ...]:
+    """The chunks of ``length`` frames at (sequence, start) ``starts``: (n, L, F), (n, L, P),
+    (n, L, P), and with ``genre_ids`` their genre labels (n,)."""
+    f = torch.stack([d.features[s : s + length] for d, s in starts])
+    p = torch.stack([d.poses[s : s + length] for d, s in starts])
+    m = torch.stack([d.mask[s : s + length] for d, s in starts])
+    if genre_ids is None:
+        return f, p, m
+    return f, p, m, torch.tensor([genre_ids.get(d.genre, 0) for d, _ in starts], dtype=torch.long)
 
 
 class ChunkStreams:
@@ -385,38 +403,31 @@ class ChunkStreams:
     ) -> None:
         self.data, self.batch, self.carry = data, int(batch), int(carry)
         self.genre_balance, self.genre_ids = genre_balance, genre_ids
-        self.rows: list[list[int] | None] = [None] * self.batch  # [song, next start, chunks left]
+        self.rows: list[list | None] = [None] * self.batch  # [sequence, next start, chunks left]
 
-    def _draw(self, length: int, rng: np.random.Generator, first: bool) -> list[int]:
-        usable = [i for i, d in enumerate(self.data) if len(d.poses) >= length]
-        if not usable:
-            raise DataError(f"no sequence has the {length} frames a training chunk needs")
-        p = chunk_weights([self.data[i] for i in usable], length, self.genre_balance)
-        i = usable[int(rng.choice(len(usable), p=p))]
-        start = int(rng.integers(0, len(self.data[i].poses) - length + 1))
+    def _draw(self, length: int, rng: np.random.Generator, first: bool) -> list:
+        usable = _usable(self.data, length)
+        d = usable[
+            int(rng.choice(len(usable), p=chunk_weights(usable, length, self.genre_balance)))
+        ]
+        start = int(rng.integers(0, len(d.poses) - length + 1))
         left = int(rng.integers(1, self.carry + 1)) if first else self.carry
-        return [i, start, left]
+        return [d, start, left]
 
     def next(self, length: int, rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
         """The next chunk of every row: (B, L, F), (B, L, P), (B, L, P), the rows that start
         afresh (B,) bool, and with ``genre_ids`` the rows' genre labels (B,)."""
-        f, p, m, fresh, genres = [], [], [], [], []
+        starts, fresh = [], []
         for r in range(self.batch):
             row = self.rows[r]
-            new = row is None or row[2] == 0 or row[1] + length > len(self.data[row[0]].poses)
+            new = row is None or row[2] == 0 or row[1] + length > len(row[0].poses)
             if new:
-                row = self.rows[r] = self._draw(length, rng, first=self.rows[r] is None)
-            d, s = self.data[row[0]], row[1]
-            f.append(d.features[s : s + length])
-            p.append(d.poses[s : s + length])
-            m.append(d.mask[s : s + length])
+                row = self.rows[r] = self._draw(length, rng, first=row is None)
+            starts.append((row[0], row[1]))
             fresh.append(new)
-            genres.append(0 if self.genre_ids is None else self.genre_ids.get(d.genre, 0))
-            row[1], row[2] = s + length, row[2] - 1
-        out = (torch.stack(f), torch.stack(p), torch.stack(m), torch.tensor(fresh))
-        if self.genre_ids is not None:
-            return (*out, torch.tensor(genres, dtype=torch.long))
-        return out
+            row[1], row[2] = row[1] + length, row[2] - 1
+        f, p, m, *g = _chunk_batch(starts, length, self.genre_ids)
+        return (f, p, m, torch.tensor(fresh), *g)
 
 
 def carried_state(model: DanceModel, state: dict | None, fresh: torch.Tensor) -> dict | None:
@@ -616,7 +627,7 @@ def train_model(
             if cfg.burn_in and auto:  # the chunk starts from the network's own long rollout
                 start_state = model.run_free(f[:, : cfg.burn_in], cfg.noise)
             f, p, m = f[:, cfg.burn_in :], p[:, cfg.burn_in :], m[:, cfg.burn_in :]
-            final: list = []
+            final: list | None = [] if streams is not None else None
             phase = int(rng.integers(0, cfg.teacher_frames + free))
             teacher = teacher_pattern(chunk, cfg, auto, phase, free)
             out, loss = model(
@@ -631,7 +642,7 @@ def train_model(
                 state=start_state,
                 genre=g[0] if g and model_config.genres else None,
                 genre_weight=cfg.genre_weight,
-                final_state=final if streams is not None else None,
+                final_state=final,
             )
             carried = final[0] if final else None
             loss = loss + sequence_terms(
