@@ -46,6 +46,9 @@ class ModelConfig:
     genre_to_decoder: bool = False  # with genre_input: the decoder reads the genre
     #   probabilities too, next to the attention context (and the fed-back pose)
     genres: int = 0  # > 0: an auxiliary genre head on the encoder (training only); 0: none
+    pieces: int = 0  # LSTM archs, > 0: a categorical head over a codebook of this many real
+    #   motion pieces (livedance.model.pieces), drawn and danced piece by piece; 0: dense head
+    piece_length: int = 10  # frames per motion piece (with pieces)
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHS:
@@ -68,6 +71,17 @@ class ModelConfig:
             raise ValueError(f"draw_smoothing must be in [0, 1), not {self.draw_smoothing}")
         if self.mixtures and self.arch not in ("lstm-sa", "lstm", "am"):
             raise ValueError(f"a mixture head needs an LSTM arch, not {self.arch!r}")
+        if self.pieces < 0 or self.piece_length < 1:
+            raise ValueError("pieces must not be negative and piece_length must be at least 1")
+        if self.pieces and (
+            self.arch not in ("lstm-sa", "lstm", "am")
+            or self.mixtures
+            or self.feedback_noise
+            or self.residual
+        ):
+            raise ValueError(
+                "a piece head needs an LSTM arch, without mixtures, feedback_noise or residual"
+            )
         if self.arch == "cnn" and self.lookback - self.cnn_layers * (self.kernel - 1) < 1:
             raise ValueError(
                 f"lookback {self.lookback} is too short for {self.cnn_layers} convolutions "
@@ -87,6 +101,9 @@ class ModelConfig:
 
     @property
     def head_dim(self) -> int:
-        """Outputs of the head: the pose, or the mixture's logits, mean changes and log stds."""
+        """Outputs of the head: the pose, the mixture's logits, mean changes and log stds, or
+        the logits of the motion pieces."""
         K, P = self.mixtures, self.pose_dim
+        if self.pieces:
+            return self.pieces
         return K * (1 + 2 * P) if K else P

@@ -100,7 +100,7 @@ class Dancer:
         """Whether the model samples its poses (a mixture head); if not, seed and temperature
         change nothing."""
         cfg = self.config
-        return cfg.mixtures > 0 or cfg.feedback_noise > 0
+        return cfg.mixtures > 0 or cfg.feedback_noise > 0 or cfg.pieces > 0
 
     @property
     def temperature(self) -> float:

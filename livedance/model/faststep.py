@@ -64,6 +64,10 @@ def weight_shapes(cfg: ModelConfig) -> dict[str, tuple[int, ...]]:
     if cfg.arch in ("lstm-sa", "am"):
         shapes.update({"attn.q.weight": (H, H), "attn.q.bias": (H,), "attn.k.weight": (H, H)})
     shapes.update({"head.weight": (cfg.head_dim, H), "head.bias": (cfg.head_dim,)})
+    if cfg.pieces:
+        shapes.update(
+            piece_book=(cfg.pieces, cfg.piece_length + 1, P), piece_fade=(cfg.piece_length,)
+        )
     if cfg.genres:
         shapes.update({"genre_head.weight": (cfg.genres, H), "genre_head.bias": (cfg.genres,)})
     return shapes
@@ -112,6 +116,8 @@ class FastState:
         self.temperature = np.ones(1, np.float32)  # sampling temperature (mixture head)
         self.rng = np.array([stream_key(0), 0], np.uint64)  # stream key, frames drawn
         self.zs = np.zeros(fs.P + 1)  # the draws, smoothed across frames (sampling.Draws)
+        self.piece = np.zeros(2, np.int64)  # a piece head: the piece danced, the frame of it next
+        self.piece_off = np.zeros(P, np.float32)  # ... and the join offset
         C, NL = len(fs.ctx_ch), len(fs.ctx_lags)
         self.ctx_mean = np.zeros(C)  # the music context: weighted means, variances ...
         self.ctx_var = np.zeros(C)
@@ -179,6 +185,12 @@ class FastStep:
             self.genre_mean = np.zeros(0, np.float32)
             self.genre_std = np.zeros(0, np.float32)
         self.pose_to_decoder = cfg.pose_to_decoder
+        if cfg.pieces:
+            self.book = _f32(w("piece_book"))  # (Q, length + 1, P)
+            self.piece_fade = _f32(w("piece_fade"))  # (length,)
+        else:
+            self.book = np.zeros((0, 1, self.P), np.float32)
+            self.piece_fade = np.ones(1, np.float32)
         self.enc = _Stack(weights, "encoder", cfg.enc_layers, H)
         self.dec = _Stack(weights, "decoder", cfg.dec_layers, H)
         hw, hb = w("head.weight"), w("head.bias")  # (P, H), (P,)
@@ -254,6 +266,10 @@ class FastStep:
             self.genre_b,
             self.genre_mean,
             self.genre_std,
+            self.book,
+            self.piece_fade,
+            st.piece,
+            st.piece_off,
         )
         return out
 
@@ -268,6 +284,7 @@ def warm_up() -> None:
     for cfg in (
         ModelConfig(arch="lstm-sa", hidden=8, lookback=2),
         ModelConfig(arch="lstm-sa", hidden=8, lookback=2, mixtures=2, context=2),
+        ModelConfig(arch="lstm-sa", hidden=8, lookback=2, pieces=3, piece_length=2),
     ):
         weights = {k: rng.normal(0, 0.1, s) for k, s in weight_shapes(cfg).items()}
         FastStep(cfg, weights)

@@ -160,6 +160,39 @@ def _sample(yr, K, P, temperature, key, frame, prev, change, zs, rho):
 
 
 @_jit
+def _play(yr, Q, book, pfade, pst, poff, temperature, u, prev):
+    """prev = the next frame of the piece being danced, as ``DanceModel._play``: at a piece's
+    start one is drawn from the logits ``yr[:Q]`` with the uniform ``u`` (``pieces.draw_piece``)
+    and the join offset ``poff`` from ``prev`` is set; ``pst`` (2,) is [piece, frame of it]."""
+    at = pst[1]
+    if at == 0:
+        k = 0
+        for i in range(1, Q):
+            if yr[i] > yr[k]:
+                k = i
+        if temperature > 0.0:
+            mx = np.float64(yr[k])
+            tot = 0.0
+            for i in range(Q):
+                tot += np.exp((np.float64(yr[i]) - mx) / temperature)
+            acc = 0.0
+            k = Q - 1
+            for i in range(Q):
+                acc += np.exp((np.float64(yr[i]) - mx) / temperature) / tot
+                if acc > u:
+                    k = i
+                    break
+        pst[0] = k
+        for j in range(prev.shape[0]):
+            poff[j] = prev[j] - book[k, 0, j]
+    k = pst[0]
+    w = pfade[at]
+    for j in range(prev.shape[0]):
+        prev[j] = book[k, at + 1, j] + poff[j] * w
+    pst[1] = (at + 1) % pfade.shape[0]
+
+
+@_jit
 def _context(x, ch, lags, a, mean, var, cov, ring, pos, fmean, out):
     """One frame of the music context into ``out`` (C * lags + F,), as
     ``sampling.ContextState``: lagged autocorrelations, then every feature's average."""
@@ -248,6 +281,10 @@ def run_frames(
     gb,
     gm,
     gs,
+    book,
+    pfade,
+    pst,
+    poff,
 ):
     """Steps ``frames`` (T, F) through the network, poses into ``out`` (T, P); state in place.
 
@@ -267,7 +304,8 @@ def run_frames(
     xe = np.empty(F + NC + G + P, np.float32)
     ctx = np.empty(NC, np.float32)
     gp = np.empty(G, np.float32)
-    n_head = K * (1 + 2 * P) if K > 0 else P
+    Q = book.shape[0]  # a piece head: its logits, then the codebook's pieces are danced
+    n_head = K * (1 + 2 * P) if K > 0 else (Q if Q > 0 else P)
     xd = np.empty(d0x.shape[0], np.float32)  # attention context [, pose] [, genre]
     n_dp = H + P if pose_to_decoder else H
     keys = np.empty((L, H), np.float32)
@@ -312,6 +350,11 @@ def run_frames(
             _sample(yr, K, P, np.float64(temp[0]), rng[0], np.int64(rng[1]), prev, residual,
                     zs, rho)  # fmt: skip
             rng[1] += np.uint64(1)
+        elif Q > 0:
+            _normals(rng[0], np.int64(rng[1]), P, zs, rho)
+            rng[1] += np.uint64(1)
+            u = 0.5 * (1.0 + math.erf(zs[0] / np.sqrt(2.0)))
+            _play(yr, Q, book, pfade, pst, poff, np.float64(temp[0]), u, prev)
         elif residual:
             for j in range(P):
                 prev[j] += yr[j]

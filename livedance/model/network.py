@@ -40,6 +40,7 @@ from torch import Tensor, nn
 from torch.nn import functional as F
 
 from livedance.model.config import ARCHS, ModelConfig
+from livedance.model.pieces import draw_piece, fade
 from livedance.model.sampling import (
     LOG_SIGMA_MAX,
     LOG_SIGMA_MIN,
@@ -205,6 +206,10 @@ class DanceModel(nn.Module):
                     self.head.bias[K + K * P :].fill_(-2.0)
             if cfg.genres:
                 self.genre_head = nn.Linear(H, cfg.genres)
+            if cfg.pieces:  # the codebook of motion pieces (set by training, stored with weights)
+                W = cfg.piece_length + 1
+                self.register_buffer("piece_book", torch.zeros(cfg.pieces, W, cfg.pose_dim))
+                self.register_buffer("piece_fade", torch.from_numpy(fade(cfg.piece_length)))
         elif cfg.arch == "sa":
             self.embed = nn.Linear(n_in, H)
             self.pos = nn.Parameter(torch.randn(cfg.lookback, H) * 0.02)
@@ -232,6 +237,10 @@ class DanceModel(nn.Module):
                     st[f"{name}{i}"] = t.to(dev)
             if cfg.arch != "lstm":
                 st["window"] = torch.zeros(batch, cfg.lookback, cfg.hidden, device=dev)
+            if cfg.pieces:  # the piece being danced, the frame of it next, the join offset
+                st["piece"] = torch.zeros(batch, dtype=torch.long, device=dev)
+                st["piece_at"] = torch.zeros(batch, dtype=torch.long, device=dev)
+                st["piece_off"] = torch.zeros(batch, cfg.pose_dim, device=dev)
         elif cfg.arch == "sa":
             st["window"] = torch.zeros(batch, cfg.lookback, cfg.hidden, device=dev)
         else:
@@ -248,7 +257,8 @@ class DanceModel(nn.Module):
         """music (B, F + C), previous pose (B, P), state -> pose (B, P), new state.
 
         With a mixture head the output is the head's (B, K + 2 K P) parameters instead and the
-        caller samples the pose (``_sample``) and stores it as ``prev``.
+        caller samples the pose (``_sample``) and stores it as ``prev``; with a piece head the
+        logits (B, Q), and the caller dances the piece (``_play``).
         """
         cfg = self.config
         if cfg.genre_input:
@@ -280,7 +290,7 @@ class DanceModel(nn.Module):
             y = F.linear(d, self.head.weight, self.head.bias)  # (B, P) or (B, K + 2KP)
             if cfg.genres and self.training:
                 new["genre_logits"] = self.genre_head(e)  # (B, G)
-            if cfg.mixtures:
+            if cfg.mixtures or cfg.pieces:
                 for i, t in enumerate(enc):
                     new[f"enc{i}"] = t
                 for i, t in enumerate(dec):
@@ -305,6 +315,55 @@ class DanceModel(nn.Module):
             y = prev + y  # (B, P): the network predicts the change from the fed-back pose
         new["prev"] = y
         return y, new
+
+    # ---- piece head ---------------------------------------------------------------------
+
+    def _play(
+        self,
+        logits: Tensor,
+        prev: Tensor,
+        old: State,
+        new: State,
+        temperature: float = 1.0,
+        u: float | None = None,
+    ) -> Tensor:
+        """The next frame (B, P) of the piece each row dances, into ``new`` (piece state and
+        ``prev``). A row at the start of a piece draws one from ``logits`` (B, Q): with ``u`` (one
+        stream: the frame's uniform of ``sampling.Draws``) exactly as the compiled step draws,
+        else from torch's generator; temperature 0 takes the likeliest. See ``livedance.pieces``.
+        """
+        at, book = old["piece_at"], self.piece_book
+        start = at == 0
+        if u is not None:
+            drawn = torch.tensor([draw_piece(logits[0].double().numpy(), temperature, u)])
+        elif temperature <= 0:
+            drawn = logits.argmax(1)
+        else:
+            drawn = torch.multinomial(torch.softmax(logits.detach() / temperature, 1), 1)[:, 0]
+        piece = torch.where(start, drawn, old["piece"])
+        off = torch.where(start.unsqueeze(1), prev - book[piece, 0], old["piece_off"])
+        frame = book[piece, at + 1] + off * self.piece_fade[at].unsqueeze(1)
+        new.update(piece=piece, piece_off=off, piece_at=(at + 1) % self.config.piece_length)
+        new["prev"] = frame
+        return frame
+
+    def piece_labels(self, poses: Tensor, mask: Tensor | None = None) -> Tensor:
+        """(B, T) long: the codebook piece nearest the truth's frames t-1 .. t+length-1 (the
+        piece to start at frame t), -1 where that window leaves the chunk or is not all known."""
+        B, T, P = poses.shape
+        n = self.config.piece_length
+        labels = torch.full((B, T), -1, dtype=torch.long, device=poses.device)
+        if T <= n:
+            return labels
+        win = poses.unfold(1, n + 1, 1).transpose(2, 3).reshape(B, T - n, -1)  # (B, T-n, W*P)
+        book = self.piece_book.reshape(len(self.piece_book), -1)  # (Q, W*P)
+        d = (win * win).sum(2, keepdim=True) - 2.0 * win @ book.T + (book * book).sum(1)
+        best = d.argmin(2)  # (B, T-n): windows starting at frame 0 .. T-n-1, i.e. t = 1 .. T-n
+        if mask is not None:
+            known = mask.all(2).to(torch.int64).unfold(1, n + 1, 1).sum(2) == n + 1
+            best = torch.where(known, best, torch.full_like(best, -1))
+        labels[:, 1 : T - n + 1] = best
+        return labels
 
     # ---- mixture head -------------------------------------------------------------------
 
@@ -385,13 +444,17 @@ class DanceModel(nn.Module):
         Returns:
             (output (B, T, P), loss or None). The loss is MSEM of the poses (with a mixture
             head: the negative log-likelihood per known channel) plus the weighted velocity,
-            speed and genre terms. A mixture model's output is its own sampled poses.
+            speed and genre terms. A mixture model's output is its own sampled poses. A piece
+            model's loss is the cross-entropy of the piece to start at each frame
+            (``piece_labels``; no pose terms), and its output the pieces it dances.
         """
         B, T, _ = features.shape
         st = self.init_state(B) if state is None else state
         if targets is not None and teacher is None:
             teacher = torch.ones(T, dtype=torch.bool)
-        K = self.config.mixtures
+        K, Q = self.config.mixtures, self.config.pieces
+        labels = self.piece_labels(targets, mask) if Q and targets is not None else None
+        piece_ce, piece_n = features.new_zeros(()), features.new_zeros(())
         outs: list[Tensor] = []
         nll, count = features.new_zeros(()), features.new_zeros(())
         genre_loss = features.new_zeros(())
@@ -402,6 +465,7 @@ class DanceModel(nn.Module):
                 prev = truth if mask is None else torch.where(mask[:, t - 1], truth, prev)
             if noise > 0 and self.training:
                 prev = prev + noise * torch.randn_like(prev)
+            old = st
             y, st = self._step(features[:, t], prev, st)
             if K:
                 logw, mu, ls = self.mixture(y, prev)
@@ -412,6 +476,12 @@ class DanceModel(nn.Module):
                     nll, count = nll + a.sum(), count + n.sum()
                 y = self.mixture_sample(logw, mu, ls)
                 st["prev"] = y
+            if Q:
+                if labels is not None:
+                    lab = labels[:, t]
+                    piece_ce = piece_ce + F.cross_entropy(y, lab, ignore_index=-1, reduction="sum")
+                    piece_n = piece_n + (lab >= 0).sum()
+                y = self._play(y, prev, old, st)
             if genre is not None and "genre_logits" in st:
                 genre_loss = genre_loss + F.cross_entropy(st.pop("genre_logits"), genre)
             outs.append(y)
@@ -420,7 +490,10 @@ class DanceModel(nn.Module):
         out = torch.stack(outs, dim=1)  # (B, T, P)
         if targets is None:
             return out, None
-        loss = nll / count.clamp(min=1.0) if K else masked_mse(out, targets, mask)
+        if Q:  # a piece head learns its pieces: cross-entropy per labelled frame
+            loss = piece_ce / piece_n.clamp(min=1.0)
+        else:
+            loss = nll / count.clamp(min=1.0) if K else masked_mse(out, targets, mask)
         if velocity_weight > 0 and T > 1:
             vmask = None if mask is None else mask[:, 1:] & mask[:, :-1]
             dv = masked_mse(out[:, 1:] - out[:, :-1], targets[:, 1:] - targets[:, :-1], vmask)
@@ -441,10 +514,13 @@ class DanceModel(nn.Module):
             prev = st["prev"]
             if noise > 0:
                 prev = prev + noise * torch.randn_like(prev)
+            old = st
             y, st = self._step(features[:, t], prev, st)
             st.pop("genre_logits", None)
             if self.config.mixtures:
                 st["prev"] = self.mixture_sample(*self.mixture(y, prev))
+            if self.config.pieces:
+                self._play(y, prev, old, st)
         return st
 
     # ---- inference ---------------------------------------------------------------------
@@ -466,8 +542,11 @@ class DanceModel(nn.Module):
         """
         single = feature_frame.dim() == 1
         music = feature_frame.unsqueeze(0) if single else feature_frame
-        prev = state["prev"]
+        prev, old = state["prev"], state
         y, state = self._step(music, prev, state)
+        if self.config.pieces:
+            u = draws[0] if draws is not None else None
+            y = self._play(y, prev, old, state, temperature, u)
         if self.config.feedback_noise and temperature > 0:
             z = torch.from_numpy(draws[1].astype(np.float32)) if draws is not None else None
             z = torch.randn_like(y) if z is None else z.expand_as(y)

@@ -52,6 +52,7 @@ from livedance.model.network import (
     masked_mse,
     speed_error,
 )
+from livedance.model.pieces import fit_pieces
 from livedance.model.poses import encode_poses, pose_channel_names
 from livedance.model.rig import Rig, rig_for_training
 from livedance.model.sampling import context_indices, fit_genre_estimator, music_context
@@ -540,6 +541,34 @@ def evaluate(
     return total / max(n, 1)
 
 
+PIECE_FREE_TERMS: tuple[str, ...] = (
+    "velocity_weight",
+    "speed_weight",
+    "bone_weight",
+    "rhythm_weight",
+    "accel_weight",
+    "band_weight",
+    "envelope_weight",
+    "floor_weight",
+    "style_weight",
+)
+
+
+def _check_piece_training(cfg: TrainConfig, model_config: ModelConfig) -> None:
+    """A piece head learns by cross-entropy alone: the pose terms have no gradient through the
+    pieces it dances, so they must be off; its chunks must be longer than a piece."""
+    on = [k for k in PIECE_FREE_TERMS if getattr(cfg, k) > 0]
+    if on:
+        raise ConfigError(
+            f"train.{on[0]} must be 0 for a model with pieces (it learns by cross-entropy only)"
+        )
+    if min(cfg.chunk, cfg.final_schedule()[0]) <= model_config.piece_length:
+        raise ConfigError(
+            f"train.chunk ({cfg.chunk}) must be longer than model.piece_length "
+            f"({model_config.piece_length})"
+        )
+
+
 def train_model(
     train: list,
     val: list,
@@ -587,6 +616,17 @@ def train_model(
         with torch.no_grad():
             for buf, value in zip(("genre_w", "genre_b", "genre_mean", "genre_std"), est):
                 getattr(model, buf).copy_(torch.from_numpy(value))
+    if model_config.pieces:  # the codebook of motion pieces, from the train songs only
+        _check_piece_training(cfg, model_config)
+        book = fit_pieces(
+            [d.poses.numpy() for d in tr],
+            [d.mask.numpy() for d in tr],
+            model_config.pieces,
+            model_config.piece_length,
+            seed=cfg.seed,
+        )
+        with torch.no_grad():
+            model.piece_book.copy_(torch.from_numpy(book))
     model.train()
     bone_loss = BoneLoss(skeleton, norm)
     rhythm_loss = RhythmLoss(skeleton, norm, cfg.rhythm_lag)

@@ -1,0 +1,109 @@
+"""A codebook of short motion pieces, the categorical head's vocabulary (``ModelConfig.pieces``).
+
+The head of a piece model does not regress the next pose: it gives logits over ``pieces`` real
+pieces of the training dances, each ``piece_length`` frames long, and the stream dances the
+piece it draws, frame by frame, before it draws the next. A mean of plausible next poses is a
+blur; a draw among real pieces is a real move (the argument of MoGlow and Bailando for sampling).
+
+- **The codebook** (``fit_pieces``): windows of ``piece_length + 1`` normalised pose frames
+  (the frame before the piece, then the piece) from every training song, clustered by k-means
+  (k-means++ start, seeded), and each cluster replaced by the real window nearest its centre (a
+  medoid: a centre is an average of windows, so it moves less than any of them).
+- **Labels** (``DanceModel.piece_labels``): the piece of frame t is the nearest window to the
+  truth's frames t-1 .. t+length-1, in the same units; the head learns it by cross-entropy at
+  every frame, so a piece can start at any frame, as it does in a stream.
+- **Playback** (``DanceModel.step``, with ``draw_piece`` and ``fade``): when a piece is drawn at fed-back pose ``prev``, the offset
+  between ``prev`` and the piece's first frame (the frame before it) is added to its frames,
+  fading out linearly over the piece, so that the dance joins on where it is and ends on the
+  real piece.
+
+Plain numpy here (the reference, used by ``DanceModel.step``); training builds the codebook once
+and stores it with the weights (the ``pieces`` buffer).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def piece_windows(poses: list[np.ndarray], masks: list[np.ndarray], length: int) -> np.ndarray:
+    """Every fully known window of ``length + 1`` frames of every sequence: (N, length + 1, P)."""
+    W = length + 1
+    out = []
+    for p, m in zip(poses, masks):
+        p, m = np.asarray(p, np.float32), np.asarray(m, bool)
+        if len(p) < W:
+            continue
+        known = m.all(axis=1).astype(np.int64)
+        run = np.convolve(known, np.ones(W, np.int64), mode="valid")  # known frames per window
+        starts = np.flatnonzero(run == W)
+        out.append(p[starts[:, None] + np.arange(W)])
+    if not out or not sum(len(o) for o in out):
+        raise ValueError(f"no fully known window of {W} frames to build motion pieces from")
+    return np.concatenate(out)
+
+
+def _sq_dist(x: np.ndarray, c: np.ndarray, xx: np.ndarray) -> np.ndarray:
+    """Squared distances (N, K) between rows of ``x`` (norms ``xx``) and of ``c``."""
+    return xx[:, None] - 2.0 * (x @ c.T) + (c * c).sum(1)[None]
+
+
+def fit_pieces(
+    poses: list[np.ndarray],
+    masks: list[np.ndarray],
+    count: int,
+    length: int,
+    seed: int = 0,
+    iterations: int = 15,
+    init_sample: int = 8000,
+) -> np.ndarray:
+    """The codebook: ``count`` real windows (count, length + 1, P) float32, see the module
+    docstring. Deterministic for a seed (one BLAS thread gives the same floats every run)."""
+    X3 = piece_windows(poses, masks, length)
+    N = len(X3)
+    if N < count:
+        raise ValueError(f"{N} windows of {length + 1} frames are too few for {count} pieces")
+    X = X3.reshape(N, -1)
+    xx = (X * X).sum(1)
+    rng = np.random.default_rng(seed)
+    sub = X[rng.choice(N, size=min(init_sample, N), replace=False)]
+    centres = np.empty((count, X.shape[1]), np.float32)
+    centres[0] = sub[rng.integers(len(sub))]
+    d2 = ((sub - centres[0]) ** 2).sum(1).astype(np.float64)
+    for k in range(1, count):  # k-means++ over a sample
+        i = (
+            int(rng.choice(len(sub), p=d2 / d2.sum()))
+            if d2.sum() > 0
+            else int(rng.integers(len(sub)))
+        )
+        centres[k] = sub[i]
+        d2 = np.minimum(d2, ((sub - sub[i]) ** 2).sum(1))
+    for _ in range(iterations):  # Lloyd
+        label = _sq_dist(X, centres, xx).argmin(1)
+        sums = np.zeros_like(centres, dtype=np.float64)
+        np.add.at(sums, label, X)
+        n = np.bincount(label, minlength=count)
+        filled = n > 0
+        centres[filled] = (sums[filled] / n[filled, None]).astype(np.float32)
+    medoid = _sq_dist(X, centres, xx).argmin(0)  # the real window nearest each centre
+    return np.ascontiguousarray(X3[medoid], dtype=np.float32)
+
+
+def draw_piece(logits: np.ndarray, temperature: float, u: float) -> int:
+    """The piece drawn from ``logits`` (Q,) at ``temperature`` with the uniform ``u`` (inverse
+    CDF, in float64 as the compiled step); temperature 0: the likeliest piece."""
+    k = int(np.argmax(logits))
+    if temperature <= 0:
+        return k
+    w = np.exp((logits.astype(np.float64) - float(logits[k])) / temperature)
+    cdf = np.cumsum(w / np.cumsum(w)[-1])  # sums in order, as the compiled step adds them
+    hit = np.flatnonzero(cdf > u)
+    return int(hit[0]) if len(hit) else len(logits) - 1
+
+
+def fade(length: int) -> np.ndarray:
+    """How much of the join offset is left at each frame of a piece: (length,), 1 - (k+1)/length."""
+    return 1.0 - np.arange(1, length + 1, dtype=np.float32) / np.float32(length)
+
+
+__all__ = ["draw_piece", "fade", "fit_pieces", "piece_windows"]

@@ -1,0 +1,178 @@
+"""The piece head: a codebook of real motion pieces, labels, draws, playback and training."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from livedance.errors import ConfigError
+from livedance.model.checkpoint import load_checkpoint
+from livedance.model.network import DanceModel, ModelConfig
+from livedance.model.pieces import draw_piece, fade, fit_pieces, piece_windows
+from livedance.skeleton import DWM23
+from livedance.train.loop import train_model
+from tests.test_train import dwm_sequences, tiny_train
+
+P = 73
+
+
+def wavy(frames: int, freq: float, seed: int) -> np.ndarray:
+    """A pose stream (frames, P) whose channels swing at ``freq`` cycles a frame."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(frames)[:, None]
+    return (np.sin(2 * np.pi * freq * t + rng.uniform(0, 6, P)) * rng.uniform(0.5, 1.5, P)).astype(
+        np.float32
+    )
+
+
+def test_pieces_are_real_windows_of_the_dances_and_the_same_for_a_seed() -> None:
+    poses = [wavy(120, 0.05, 0), wavy(90, 0.13, 1)]
+    masks = [np.ones_like(p, bool) for p in poses]
+    masks[1][40] = False  # a frame with an unknown channel: no window may hold it
+    wins = piece_windows(poses, masks, 4)
+    assert wins.shape == (116 + 86 - 5, 5, P)  # 5-frame windows, less the 5 that hold frame 40
+    book = fit_pieces(poses, masks, 6, 4, seed=2)
+    assert book.shape == (6, 5, P) and book.dtype == np.float32
+    flat = wins.reshape(len(wins), -1)
+    for piece in book.reshape(6, -1):  # every piece is one of the windows, not an average
+        assert (np.abs(flat - piece).max(1) == 0).any()
+    np.testing.assert_array_equal(book, fit_pieces(poses, masks, 6, 4, seed=2))
+    assert not np.array_equal(book, fit_pieces(poses, masks, 6, 4, seed=3))
+    with pytest.raises(ValueError, match="too few"):
+        fit_pieces([wavy(8, 0.1, 0)], [np.ones((8, P), bool)], 6, 4)
+
+
+def test_draws_follow_the_logits_and_the_temperature() -> None:
+    logits = np.log(np.array([0.1, 0.6, 0.3]))
+    assert draw_piece(logits, 0.0, 0.01) == 1  # temperature 0: the likeliest
+    assert [draw_piece(logits, 1.0, u) for u in (0.05, 0.2, 0.69, 0.71, 0.99)] == [0, 1, 1, 2, 2]
+    rng = np.random.default_rng(0)
+    cold = np.bincount([draw_piece(logits, 0.3, u) for u in rng.random(2000)], minlength=3)
+    warm = np.bincount([draw_piece(logits, 1.0, u) for u in rng.random(2000)], minlength=3)
+    assert cold[1] > warm[1] > 0.5 * 2000  # a lower temperature sharpens the choice
+
+
+def piece_model(Q: int = 4, n: int = 3) -> DanceModel:
+    torch.manual_seed(0)
+    cfg = ModelConfig(arch="lstm-sa", n_features=28, pose_dim=P, hidden=8, lookback=3,
+                      pieces=Q, piece_length=n)  # fmt: skip
+    model = DanceModel(cfg).eval()
+    with torch.no_grad():
+        model.piece_book.copy_(torch.randn(Q, n + 1, P))
+    return model
+
+
+def test_labels_name_the_piece_that_starts_at_each_frame() -> None:
+    model = piece_model()
+    book = model.piece_book
+    stream = torch.cat([book[2], book[0], book[3]])  # windows of 4 frames: pieces 2, 0, 3
+    lab = model.piece_labels(stream[None])[0]
+    assert lab.shape == (12,)
+    assert lab[1] == 2 and lab[5] == 0 and lab[9] == 3  # each after the frame before it
+    assert lab[0] == -1 and (lab[10:] == -1).all()  # no whole window: no label
+    mask = torch.ones_like(stream, dtype=torch.bool)[None]
+    mask[0, 6, 5] = False
+    masked = model.piece_labels(stream[None], mask)[0]
+    assert (masked[4:8] == -1).all() and masked[1] == 2 and masked[9] == 3
+
+
+def test_a_stream_dances_each_drawn_piece_to_its_end_then_draws_the_next() -> None:
+    model = piece_model(n=3)
+    book = model.piece_book
+    st = model.init_state(1)
+    prev0 = st["prev"][0].clone()
+    frames, pieces = [], []
+    for x in torch.randn(9, 28):
+        y, st = model.step(x, st, temperature=1.0, draws=(0.4, np.zeros(P)))
+        frames.append(y)
+        pieces.append(int(st["piece"][0]))
+    assert pieces[0] == pieces[1] == pieces[2] and pieces[3] == pieces[4] == pieces[5]
+    k = pieces[0]
+    off = prev0 - book[k, 0]  # the join: offset from the frame before the piece, fading out
+    for i in range(3):
+        torch.testing.assert_close(frames[i], book[k, i + 1] + off * (1 - (i + 1) / 3))
+    torch.testing.assert_close(frames[2], book[k, 3])  # the piece ends on the real frame
+    k2 = pieces[3]
+    torch.testing.assert_close(frames[3], book[k2, 1] + (frames[2] - book[k2, 0]) * (2 / 3))
+    np.testing.assert_allclose(fade(3), [2 / 3, 1 / 3, 0])
+
+
+@pytest.mark.parametrize("temperature", [1.0, 0.5, 0.0])
+def test_the_compiled_step_draws_and_dances_the_pieces_the_torch_step_does(temperature) -> None:
+    from livedance.model.faststep import FastStep
+    from livedance.model.sampling import Draws
+
+    model = piece_model(Q=7, n=3)
+    with torch.no_grad():  # livelier logits than the initial ones, so that the draws vary
+        model.head.weight.mul_(20.0)
+    feats = np.random.default_rng(1).normal(size=(60, 28)).astype(np.float32)
+    fs = FastStep(model)
+    st = fs.init_state()
+    st.seed(5)
+    st.temperature[0] = temperature
+    out, pieces = [], []
+    for f in feats:
+        out.append(fs.step(f, st))
+        pieces.append(int(st.piece[0]))
+    draws, s = Draws(5, P), model.init_state(1)
+    ref, ref_pieces = [], []
+    for f in feats:
+        y, s = model.step(torch.from_numpy(f), s, temperature=temperature, draws=draws.next())
+        ref.append(y.numpy())
+        ref_pieces.append(int(s["piece"][0]))
+    assert pieces == ref_pieces
+    assert len(set(pieces)) > (1 if temperature else 0)
+    np.testing.assert_allclose(np.stack(out), np.stack(ref), rtol=1e-4, atol=1e-4)
+
+
+def test_piece_training_learns_the_pieces_and_its_dancer_is_seeded(tmp_path: Path) -> None:
+    from livedance.features import FeatureConfig
+    from livedance.model.checkpoint import save_checkpoint
+    from livedance.model.dancer import Dancer
+
+    seqs = dwm_sequences(4, frames=80)
+    mc = ModelConfig(n_features=28, pose_dim=P, hidden=16, lookback=3, pieces=6, piece_length=4)
+    off = dict(velocity_weight=0.0, speed_weight=0.0, free_frames=0, lr=0.01, chunks_per_epoch=16)
+    res = train_model(seqs[:2], seqs[2:], mc, tiny_train(epochs=6, **off), DWM23, progress=False)
+    train = res.history["train"]
+    assert all(math.isfinite(v) for v in train) and train[-1] < train[0]
+    assert float(res.model.piece_book.abs().sum()) > 0  # the codebook was fitted
+    path = save_checkpoint(tmp_path / "p.pt", res.model, skeleton=DWM23,
+                           feature_config=FeatureConfig(), norm=res.norm, rig=res.rig)  # fmt: skip
+    d = Dancer(load_checkpoint(path, reader="numpy"))
+    assert d.samples
+    a, _ = d.generate(seqs[2].features, seed=3)
+    b, _ = d.generate(seqs[2].features, seed=3)
+    c, _ = d.generate(seqs[2].features, seed=4)
+    assert a.shape == (80, 23, 3) and np.isfinite(a).all()
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    d.reset(3)
+    stepped = np.stack([d.step(f)[0] for f in seqs[2].features])
+    np.testing.assert_array_equal(stepped, a)  # the live step is what generate gives
+    assert d.fast is not None
+    slow, _ = Dancer(load_checkpoint(path), fast=False).generate(seqs[2].features, seed=3)
+    np.testing.assert_allclose(slow, a, rtol=1e-4, atol=1e-4)  # the torch step: the same dance
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [({"band_weight": 1.0}, "band_weight"), ({"chunk": 4}, "longer than model.piece_length")],
+)
+def test_piece_training_refuses_pose_terms_and_short_chunks(change: dict, message: str) -> None:
+    seqs = dwm_sequences(2)
+    mc = ModelConfig(n_features=28, pose_dim=P, hidden=8, lookback=3, pieces=3, piece_length=4)
+    cfg = tiny_train(velocity_weight=0.0, speed_weight=0.0, free_frames=0, **change)
+    with pytest.raises(ConfigError, match=message):
+        train_model(seqs[:1], seqs[1:], mc, cfg, DWM23, progress=False)
+
+
+def test_a_piece_head_needs_an_lstm_and_no_other_sampling() -> None:
+    with pytest.raises(ValueError, match="piece head"):
+        ModelConfig(arch="cnn", pieces=4)
+    with pytest.raises(ValueError, match="piece head"):
+        ModelConfig(pieces=4, feedback_noise=0.1)
