@@ -12,7 +12,8 @@ import torch
 from livedance.errors import ConfigError
 from livedance.model.checkpoint import load_checkpoint
 from livedance.model.network import DanceModel, ModelConfig
-from livedance.model.pieces import draw_piece, fade, fit_pieces, piece_windows
+from livedance.model.pieces import JOIN_FREE, draw_piece, fade, fit_pieces, join_mask, piece_windows
+from livedance.model.poses import pose_channel_names
 from livedance.skeleton import DWM23
 from livedance.train.loop import train_model
 from tests.test_train import dwm_sequences, tiny_train
@@ -56,13 +57,15 @@ def test_draws_follow_the_logits_and_the_temperature() -> None:
     assert cold[1] > warm[1] > 0.5 * 2000  # a lower temperature sharpens the choice
 
 
-def piece_model(Q: int = 4, n: int = 3) -> DanceModel:
+def piece_model(Q: int = 4, n: int = 3, tau: float = 0.0) -> DanceModel:
     torch.manual_seed(0)
     cfg = ModelConfig(arch="lstm-sa", n_features=28, pose_dim=P, hidden=8, lookback=3,
-                      pieces=Q, piece_length=n)  # fmt: skip
+                      pieces=Q, piece_length=n, piece_fade=tau)  # fmt: skip
     model = DanceModel(cfg).eval()
     with torch.no_grad():
         model.piece_book.copy_(torch.randn(Q, n + 1, P))
+        if tau:
+            model.piece_join.copy_(torch.from_numpy(join_mask(pose_channel_names(DWM23))))
     return model
 
 
@@ -101,12 +104,39 @@ def test_a_stream_dances_each_drawn_piece_to_its_end_then_draws_the_next() -> No
     np.testing.assert_allclose(fade(3), [2 / 3, 1 / 3, 0])
 
 
-@pytest.mark.parametrize("temperature", [1.0, 0.5, 0.0])
-def test_the_compiled_step_draws_and_dances_the_pieces_the_torch_step_does(temperature) -> None:
+def test_a_slow_fade_carries_the_offset_on_and_leaves_the_root_velocities_alone() -> None:
+    model = piece_model(n=3, tau=4.0)
+    book = model.piece_book
+    st = model.init_state(1)
+    st["prev"] = torch.full((1, P), 0.5)
+    frames, pieces = [], []
+    for x in torch.randn(6, 28):
+        prev = st["prev"][0].clone()
+        y, st = model.step(x, st, draws=(0.4, np.zeros(P)))
+        frames.append(y)
+        pieces.append((int(st["piece"][0]), prev))
+    a = np.exp(-1 / 4)
+    k, prev0 = pieces[0]
+    off = prev0 - book[k, 0]
+    free = [pose_channel_names(DWM23).index(c) for c in JOIN_FREE]
+    off[free] = 0.0  # the root's step and turn are the piece's own
+    for i in range(3):
+        torch.testing.assert_close(frames[i], book[k, i + 1] + off * a ** (i + 1))
+    k2, prev3 = pieces[3]
+    off2 = prev3 - book[k2, 0]  # the next piece joins on from what is left of it
+    off2[free] = 0.0
+    torch.testing.assert_close(frames[3], book[k2, 1] + off2 * a)
+    assert float(off2[:69].abs().sum()) > 0
+
+
+@pytest.mark.parametrize(("temperature", "tau"), [(1.0, 0.0), (0.5, 0.0), (0.0, 0.0), (1.0, 6.0)])
+def test_the_compiled_step_draws_and_dances_the_pieces_the_torch_step_does(
+    temperature: float, tau: float
+) -> None:
     from livedance.model.faststep import FastStep
     from livedance.model.sampling import Draws
 
-    model = piece_model(Q=7, n=3)
+    model = piece_model(Q=7, n=3, tau=tau)
     with torch.no_grad():  # livelier logits than the initial ones, so that the draws vary
         model.head.weight.mul_(20.0)
     feats = np.random.default_rng(1).normal(size=(60, 28)).astype(np.float32)
@@ -135,12 +165,16 @@ def test_piece_training_learns_the_pieces_and_its_dancer_is_seeded(tmp_path: Pat
     from livedance.model.dancer import Dancer
 
     seqs = dwm_sequences(4, frames=80)
-    mc = ModelConfig(n_features=28, pose_dim=P, hidden=16, lookback=3, pieces=6, piece_length=4)
+    mc = ModelConfig(n_features=28, pose_dim=P, hidden=16, lookback=3, pieces=6, piece_length=4,
+                     piece_fade=10.0)  # fmt: skip
     off = dict(velocity_weight=0.0, speed_weight=0.0, free_frames=0, lr=0.01, chunks_per_epoch=16)
     res = train_model(seqs[:2], seqs[2:], mc, tiny_train(epochs=6, **off), DWM23, progress=False)
     train = res.history["train"]
     assert all(math.isfinite(v) for v in train) and train[-1] < train[0]
     assert float(res.model.piece_book.abs().sum()) > 0  # the codebook was fitted
+    join = res.model.piece_join.numpy()
+    names = pose_channel_names(DWM23)
+    assert [names[i] for i in np.flatnonzero(join == 0)] == list(JOIN_FREE)
     path = save_checkpoint(tmp_path / "p.pt", res.model, skeleton=DWM23,
                            feature_config=FeatureConfig(), norm=res.norm, rig=res.rig)  # fmt: skip
     d = Dancer(load_checkpoint(path, reader="numpy"))

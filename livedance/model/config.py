@@ -49,6 +49,9 @@ class ModelConfig:
     pieces: int = 0  # LSTM archs, > 0: a categorical head over a codebook of this many real
     #   motion pieces (livedance.model.pieces), drawn and danced piece by piece; 0: dense head
     piece_length: int = 10  # frames per motion piece (with pieces)
+    piece_fade: float = 0.0  # with pieces, > 0: the join offset fades exponentially with this
+    #   time constant in frames, across pieces, and the root's step and turn (velocities) are
+    #   not joined; 0: it fades out linearly within each piece, on every channel
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHS:
@@ -71,8 +74,10 @@ class ModelConfig:
             raise ValueError(f"draw_smoothing must be in [0, 1), not {self.draw_smoothing}")
         if self.mixtures and self.arch not in ("lstm-sa", "lstm", "am"):
             raise ValueError(f"a mixture head needs an LSTM arch, not {self.arch!r}")
-        if self.pieces < 0 or self.piece_length < 1:
-            raise ValueError("pieces must not be negative and piece_length must be at least 1")
+        if self.pieces < 0 or self.piece_length < 1 or self.piece_fade < 0:
+            raise ValueError(
+                "pieces and piece_fade must not be negative, and piece_length must be at least 1"
+            )
         if self.pieces and (
             self.arch not in ("lstm-sa", "lstm", "am")
             or self.mixtures

@@ -68,6 +68,8 @@ def weight_shapes(cfg: ModelConfig) -> dict[str, tuple[int, ...]]:
         shapes.update(
             piece_book=(cfg.pieces, cfg.piece_length + 1, P), piece_fade=(cfg.piece_length,)
         )
+        if cfg.piece_fade:
+            shapes.update(piece_join=(P,))
     if cfg.genres:
         shapes.update({"genre_head.weight": (cfg.genres, H), "genre_head.bias": (cfg.genres,)})
     return shapes
@@ -188,9 +190,13 @@ class FastStep:
         if cfg.pieces:
             self.book = _f32(w("piece_book"))  # (Q, length + 1, P)
             self.piece_fade = _f32(w("piece_fade"))  # (length,)
+            self.piece_join = (
+                _f32(w("piece_join")) if cfg.piece_fade else np.ones(self.P, np.float32)
+            )
         else:
             self.book = np.zeros((0, 1, self.P), np.float32)
             self.piece_fade = np.ones(1, np.float32)
+            self.piece_join = np.ones(self.P, np.float32)
         self.enc = _Stack(weights, "encoder", cfg.enc_layers, H)
         self.dec = _Stack(weights, "decoder", cfg.dec_layers, H)
         hw, hb = w("head.weight"), w("head.bias")  # (P, H), (P,)
@@ -268,6 +274,7 @@ class FastStep:
             self.genre_std,
             self.book,
             self.piece_fade,
+            self.piece_join,
             st.piece,
             st.piece_off,
         )

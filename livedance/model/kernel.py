@@ -160,10 +160,11 @@ def _sample(yr, K, P, temperature, key, frame, prev, change, zs, rho):
 
 
 @_jit
-def _play(yr, Q, book, pfade, pst, poff, temperature, u, prev):
+def _play(yr, Q, book, pfade, pjoin, pst, poff, temperature, u, prev):
     """prev = the next frame of the piece being danced, as ``DanceModel._play``: at a piece's
     start one is drawn from the logits ``yr[:Q]`` with the uniform ``u`` (``pieces.draw_piece``)
-    and the join offset ``poff`` from ``prev`` is set; ``pst`` (2,) is [piece, frame of it]."""
+    and the join offset ``poff`` from ``prev`` is set (on the channels ``pjoin`` keeps); ``pst``
+    (2,) is [piece, frame of it]."""
     at = pst[1]
     if at == 0:
         k = 0
@@ -184,7 +185,7 @@ def _play(yr, Q, book, pfade, pst, poff, temperature, u, prev):
                     break
         pst[0] = k
         for j in range(prev.shape[0]):
-            poff[j] = prev[j] - book[k, 0, j]
+            poff[j] = (prev[j] - book[k, 0, j]) * pjoin[j]
     k = pst[0]
     w = pfade[at]
     for j in range(prev.shape[0]):
@@ -283,6 +284,7 @@ def run_frames(
     gs,
     book,
     pfade,
+    pjoin,
     pst,
     poff,
 ):
@@ -354,7 +356,7 @@ def run_frames(
             _normals(rng[0], np.int64(rng[1]), P, zs, rho)
             rng[1] += np.uint64(1)
             u = 0.5 * (1.0 + math.erf(zs[0] / np.sqrt(2.0)))
-            _play(yr, Q, book, pfade, pst, poff, np.float64(temp[0]), u, prev)
+            _play(yr, Q, book, pfade, pjoin, pst, poff, np.float64(temp[0]), u, prev)
         elif residual:
             for j in range(P):
                 prev[j] += yr[j]

@@ -209,7 +209,10 @@ class DanceModel(nn.Module):
             if cfg.pieces:  # the codebook of motion pieces (set by training, stored with weights)
                 W = cfg.piece_length + 1
                 self.register_buffer("piece_book", torch.zeros(cfg.pieces, W, cfg.pose_dim))
-                self.register_buffer("piece_fade", torch.from_numpy(fade(cfg.piece_length)))
+                fading = fade(cfg.piece_length, cfg.piece_fade)
+                self.register_buffer("piece_fade", torch.from_numpy(fading))
+                if cfg.piece_fade:  # the channels joined on (set by training: not velocities)
+                    self.register_buffer("piece_join", torch.ones(cfg.pose_dim))
         elif cfg.arch == "sa":
             self.embed = nn.Linear(n_in, H)
             self.pos = nn.Parameter(torch.randn(cfg.lookback, H) * 0.02)
@@ -341,7 +344,10 @@ class DanceModel(nn.Module):
         else:
             drawn = torch.multinomial(torch.softmax(logits.detach() / temperature, 1), 1)[:, 0]
         piece = torch.where(start, drawn, old["piece"])
-        off = torch.where(start.unsqueeze(1), prev - book[piece, 0], old["piece_off"])
+        join = prev - book[piece, 0]
+        if self.config.piece_fade:
+            join = join * self.piece_join
+        off = torch.where(start.unsqueeze(1), join, old["piece_off"])
         frame = book[piece, at + 1] + off * self.piece_fade[at].unsqueeze(1)
         new.update(piece=piece, piece_off=off, piece_at=(at + 1) % self.config.piece_length)
         new["prev"] = frame

@@ -12,10 +12,12 @@ blur; a draw among real pieces is a real move (the argument of MoGlow and Bailan
 - **Labels** (``DanceModel.piece_labels``): the piece of frame t is the nearest window to the
   truth's frames t-1 .. t+length-1, in the same units; the head learns it by cross-entropy at
   every frame, so a piece can start at any frame, as it does in a stream.
-- **Playback** (``DanceModel.step``, with ``draw_piece`` and ``fade``): when a piece is drawn at fed-back pose ``prev``, the offset
-  between ``prev`` and the piece's first frame (the frame before it) is added to its frames,
-  fading out linearly over the piece, so that the dance joins on where it is and ends on the
-  real piece.
+- **Playback** (``DanceModel.step``, with ``draw_piece`` and ``fade``): when a piece is drawn at
+  fed-back pose ``prev``, the offset between ``prev`` and the piece's first frame (the frame
+  before it) is added to its frames, fading out, so that the dance joins on where it is: linearly
+  within the piece (``piece_fade`` 0, ending on the real piece), or exponentially with a time
+  constant of ``piece_fade`` frames (a slower drift back to the pieces' postures), without
+  offsetting the root's step and turn, which are velocities (``JOIN_FREE``).
 
 Plain numpy here (the reference, used by ``DanceModel.step``); training builds the codebook once
 and stores it with the weights (the ``pieces`` buffer).
@@ -24,6 +26,13 @@ and stores it with the weights (the ``pieces`` buffer).
 from __future__ import annotations
 
 import numpy as np
+
+JOIN_FREE: tuple[str, ...] = ("root_dx", "root_dz", "root_dyaw")  # per-frame changes, not places
+
+
+def join_mask(channels: list[str]) -> np.ndarray:
+    """(P,) float32: 1 on the pose channels a join offsets, 0 on the velocities (``JOIN_FREE``)."""
+    return np.array([0.0 if c in JOIN_FREE else 1.0 for c in channels], np.float32)
 
 
 def piece_windows(poses: list[np.ndarray], masks: list[np.ndarray], length: int) -> np.ndarray:
@@ -101,9 +110,14 @@ def draw_piece(logits: np.ndarray, temperature: float, u: float) -> int:
     return int(hit[0]) if len(hit) else len(logits) - 1
 
 
-def fade(length: int) -> np.ndarray:
-    """How much of the join offset is left at each frame of a piece: (length,), 1 - (k+1)/length."""
-    return 1.0 - np.arange(1, length + 1, dtype=np.float32) / np.float32(length)
+def fade(length: int, tau: float = 0.0) -> np.ndarray:
+    """How much of the join offset is left at each frame k of a piece, (length,) float32: with
+    ``tau`` 0, 1 - (k+1)/length (gone at the piece's last frame); else exp(-(k+1)/tau) (the rest
+    of it is in the pose the next piece joins on from)."""
+    k = np.arange(1, length + 1, dtype=np.float64)
+    if tau > 0:
+        return np.exp(-k / float(tau)).astype(np.float32)
+    return (1.0 - k / length).astype(np.float32)
 
 
-__all__ = ["draw_piece", "fade", "fit_pieces", "piece_windows"]
+__all__ = ["JOIN_FREE", "draw_piece", "fade", "fit_pieces", "join_mask", "piece_windows"]

@@ -52,7 +52,7 @@ from livedance.model.network import (
     masked_mse,
     speed_error,
 )
-from livedance.model.pieces import fit_pieces
+from livedance.model.pieces import fit_pieces, join_mask
 from livedance.model.poses import encode_poses, pose_channel_names
 from livedance.model.rig import Rig, rig_for_training
 from livedance.model.sampling import context_indices, fit_genre_estimator, music_context
@@ -627,6 +627,9 @@ def train_model(
         )
         with torch.no_grad():
             model.piece_book.copy_(torch.from_numpy(book))
+            if model_config.piece_fade:
+                join = join_mask(pose_channel_names(skeleton))
+                model.piece_join.copy_(torch.from_numpy(join))
     model.train()
     bone_loss = BoneLoss(skeleton, norm)
     rhythm_loss = RhythmLoss(skeleton, norm, cfg.rhythm_lag)
