@@ -30,6 +30,25 @@ def wavy(frames: int, freq: float, seed: int) -> np.ndarray:
     )
 
 
+def test_the_models_own_temperature_multiplies_the_users() -> None:
+    feats = torch.randn(90, 28)
+
+    def pieces(model: DanceModel, temperature: float) -> list[int]:
+        st, out = model.init_state(1), []
+        for i, x in enumerate(feats):
+            u = float(np.random.default_rng(i).random())
+            _, st = model.step(x, st, temperature=temperature, draws=(u, np.zeros(P)))
+            out.append(int(st["piece"][0]))
+        return out
+
+    sharp, plain = piece_model(Q=7, temperature=0.5), piece_model(Q=7)
+    with torch.no_grad():
+        plain.head.weight.mul_(20.0)
+        sharp.head.weight.mul_(20.0)
+    assert pieces(sharp, 1.0) == pieces(plain, 0.5)
+    assert pieces(sharp, 1.0) != pieces(plain, 1.0)
+
+
 def test_pieces_are_real_windows_of_the_dances_and_the_same_for_a_seed() -> None:
     poses = [wavy(120, 0.05, 0), wavy(90, 0.13, 1)]
     masks = [np.ones_like(p, bool) for p in poses]
@@ -57,10 +76,11 @@ def test_draws_follow_the_logits_and_the_temperature() -> None:
     assert cold[1] > warm[1] > 0.5 * 2000  # a lower temperature sharpens the choice
 
 
-def piece_model(Q: int = 4, n: int = 3, tau: float = 0.0) -> DanceModel:
+def piece_model(Q: int = 4, n: int = 3, tau: float = 0.0, temperature: float = 1.0) -> DanceModel:
     torch.manual_seed(0)
     cfg = ModelConfig(arch="lstm-sa", n_features=28, pose_dim=P, hidden=8, lookback=3,
-                      pieces=Q, piece_length=n, piece_fade=tau)  # fmt: skip
+                      pieces=Q, piece_length=n, piece_fade=tau,
+                      piece_temperature=temperature)  # fmt: skip
     model = DanceModel(cfg).eval()
     with torch.no_grad():
         model.piece_book.copy_(torch.randn(Q, n + 1, P))
@@ -129,14 +149,17 @@ def test_a_slow_fade_carries_the_offset_on_and_leaves_the_root_velocities_alone(
     assert float(off2[:69].abs().sum()) > 0
 
 
-@pytest.mark.parametrize(("temperature", "tau"), [(1.0, 0.0), (0.5, 0.0), (0.0, 0.0), (1.0, 6.0)])
+@pytest.mark.parametrize(
+    ("temperature", "tau", "own"),
+    [(1.0, 0.0, 1.0), (0.5, 0.0, 1.0), (0.0, 0.0, 1.0), (1.0, 6.0, 1.0), (2.0, 0.0, 0.25)],
+)
 def test_the_compiled_step_draws_and_dances_the_pieces_the_torch_step_does(
-    temperature: float, tau: float
+    temperature: float, tau: float, own: float
 ) -> None:
     from livedance.model.faststep import FastStep
     from livedance.model.sampling import Draws
 
-    model = piece_model(Q=7, n=3, tau=tau)
+    model = piece_model(Q=7, n=3, tau=tau, temperature=own)
     with torch.no_grad():  # livelier logits than the initial ones, so that the draws vary
         model.head.weight.mul_(20.0)
     feats = np.random.default_rng(1).normal(size=(60, 28)).astype(np.float32)

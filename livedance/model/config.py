@@ -49,6 +49,8 @@ class ModelConfig:
     pieces: int = 0  # LSTM archs, > 0: a categorical head over a codebook of this many real
     #   motion pieces (livedance.model.pieces), drawn and danced piece by piece; 0: dense head
     piece_length: int = 10  # frames per motion piece (with pieces)
+    piece_temperature: float = 1.0  # with pieces: the temperature the logits are drawn at when
+    #   the user's is 1 (the two multiply), the model's own setting, chosen on validation songs
     piece_fade: float = 0.0  # with pieces, > 0: the join offset fades exponentially with this
     #   time constant in frames, across pieces, and the root's step and turn (velocities) are
     #   not joined; 0: it fades out linearly within each piece, on every channel
@@ -74,9 +76,15 @@ class ModelConfig:
             raise ValueError(f"draw_smoothing must be in [0, 1), not {self.draw_smoothing}")
         if self.mixtures and self.arch not in ("lstm-sa", "lstm", "am"):
             raise ValueError(f"a mixture head needs an LSTM arch, not {self.arch!r}")
-        if self.pieces < 0 or self.piece_length < 1 or self.piece_fade < 0:
+        if (
+            self.pieces < 0
+            or self.piece_length < 1
+            or self.piece_fade < 0
+            or not (self.piece_temperature > 0)
+        ):
             raise ValueError(
-                "pieces and piece_fade must not be negative, and piece_length must be at least 1"
+                "pieces and piece_fade must not be negative, piece_length must be at least 1, "
+                "and piece_temperature above 0"
             )
         if self.pieces and (
             self.arch not in ("lstm-sa", "lstm", "am")

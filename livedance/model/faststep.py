@@ -187,6 +187,7 @@ class FastStep:
             self.genre_mean = np.zeros(0, np.float32)
             self.genre_std = np.zeros(0, np.float32)
         self.pose_to_decoder = cfg.pose_to_decoder
+        self.piece_temperature = float(cfg.piece_temperature)
         if cfg.pieces:
             self.book = _f32(w("piece_book"))  # (Q, length + 1, P)
             self.piece_fade = _f32(w("piece_fade"))  # (length,)
@@ -277,6 +278,7 @@ class FastStep:
             self.piece_join,
             st.piece,
             st.piece_off,
+            self.piece_temperature,
         )
         return out
 

@@ -287,6 +287,7 @@ def run_frames(
     pjoin,
     pst,
     poff,
+    piece_temp,
 ):
     """Steps ``frames`` (T, F) through the network, poses into ``out`` (T, P); state in place.
 
@@ -356,7 +357,8 @@ def run_frames(
             _normals(rng[0], np.int64(rng[1]), P, zs, rho)
             rng[1] += np.uint64(1)
             u = 0.5 * (1.0 + math.erf(zs[0] / np.sqrt(2.0)))
-            _play(yr, Q, book, pfade, pjoin, pst, poff, np.float64(temp[0]), u, prev)
+            tp = np.float64(temp[0]) * piece_temp
+            _play(yr, Q, book, pfade, pjoin, pst, poff, tp, u, prev)
         elif residual:
             for j in range(P):
                 prev[j] += yr[j]

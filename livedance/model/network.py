@@ -333,9 +333,11 @@ class DanceModel(nn.Module):
         """The next frame (B, P) of the piece each row dances, into ``new`` (piece state and
         ``prev``). A row at the start of a piece draws one from ``logits`` (B, Q): with ``u`` (one
         stream: the frame's uniform of ``sampling.Draws``) exactly as the compiled step draws,
-        else from torch's generator; temperature 0 takes the likeliest. See ``livedance.pieces``.
+        else from torch's generator, at ``temperature`` times the model's ``piece_temperature``;
+        temperature 0 takes the likeliest. See ``livedance.pieces``.
         """
         at, book = old["piece_at"], self.piece_book
+        temperature = temperature * self.config.piece_temperature
         start = at == 0
         if u is not None:
             drawn = torch.tensor([draw_piece(logits[0].double().numpy(), temperature, u)])
