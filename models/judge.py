@@ -1,9 +1,9 @@
 """Judge a candidate sampling model quickly, as the model card's runs (E1-E30, F1-F16) were
 judged.
 
-    .venv/bin/python models/judge.py CHECKPOINT [TEMPERATURE]
+    .venv/bin/python models/judge.py CHECKPOINT [TEMPERATURE [SEED]]
 
-Prints, with the library's own measurements (seed 0): the motion genre classifier's label of the
+Prints, with the library's own measurements (seed 0 unless SEED is given): the motion genre classifier's label of the
 generated dance of each of the 12 held-out songs (validation then test; trained on the train
 split's real dances), each song's mean joint speed against its real dance's and its lowest 10-s
 window (a song the network falls still on), the strongest repeat of each song's joint speed (a
@@ -85,13 +85,14 @@ def main() -> None:
     t0 = time.time()
     path = sys.argv[1]
     temperature = float(sys.argv[2]) if len(sys.argv) > 2 else 1.0
+    seed = int(sys.argv[3]) if len(sys.argv) > 3 else 0
     split, test = load_split(str(DATA), "test")
     held = list(split.val) + list(split.test)
     dancer = load_dancer(path)
     dancer.temperature = temperature
 
     def gen(features: np.ndarray) -> np.ndarray:
-        return dancer.generate(features, seed=0)[0]
+        return dancer.generate(features, seed=seed)[0]
 
     train = split.train
     clf = G.fit([s.poses for s in train], [s.genre for s in train], train[0].skeleton, FPS)

@@ -97,6 +97,7 @@ def test_shipped_dancer_fast_and_torch_paths_agree(path) -> None:
         {"context": 2, "genre_input": 3, "genre_to_decoder": True},
         {"pieces": 5, "piece_length": 3},
         {"pieces": 5, "piece_length": 3, "piece_fade": 8.0},
+        {"pieces": 5, "piece_length": 3, "piece_members": 2},
     ],
 )
 def test_weight_shapes_are_the_networks_state_dict(arch: str, variant: dict) -> None:

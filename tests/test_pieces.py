@@ -66,6 +66,36 @@ def test_pieces_are_real_windows_of_the_dances_and_the_same_for_a_seed() -> None
         fit_pieces([wavy(8, 0.1, 0)], [np.ones((8, P), bool)], 6, 4)
 
 
+def test_members_are_windows_of_their_cluster_that_start_apart() -> None:
+    poses = [wavy(200, 0.05, 0), wavy(150, 0.13, 1)]
+    masks = [np.ones_like(p, bool) for p in poses]
+    one = fit_pieces(poses, masks, 5, 4, seed=2)
+    three = fit_pieces(poses, masks, 5, 4, seed=2, members=3)
+    assert three.shape == (15, 5, P)
+    np.testing.assert_array_equal(three[::3], one)  # each cluster's first member: its medoid
+    flat = piece_windows(poses, masks, 4).reshape(-1, 5 * P)
+    for row in three.reshape(15, -1):
+        assert (np.abs(flat - row).max(1) == 0).any()  # every member is a real window
+    starts = three[:, 0].reshape(5, 3, P)
+    assert all(len({r.tobytes() for r in c}) > 1 for c in starts)  # members start apart
+
+
+def test_a_draw_dances_the_member_that_starts_nearest_the_pose_and_labels_name_clusters() -> None:
+    model = piece_model(Q=2, n=3, members=3)
+    book = model.piece_book  # rows 0-2: cluster 0, rows 3-5: cluster 1
+    st = model.init_state(1)
+    st["prev"] = book[4, 0][None].clone() + 0.01  # next to member 1 of cluster 1
+    with torch.no_grad():
+        model.head.weight.zero_()
+        model.head.bias.copy_(torch.tensor([-50.0, 50.0]))  # cluster 1, surely
+    y, st = model.step(torch.zeros(28), st, draws=(0.5, np.zeros(P)))
+    assert int(st["piece"][0]) == 4
+    torch.testing.assert_close(y, book[4, 1] + 0.01 * (2 / 3))
+    stream = torch.cat([book[5], book[1]])  # member 2 of cluster 1, then member 1 of cluster 0
+    lab = model.piece_labels(stream[None])[0]
+    assert lab[1] == 1 and lab[5] == 0
+
+
 def test_draws_follow_the_logits_and_the_temperature() -> None:
     logits = np.log(np.array([0.1, 0.6, 0.3]))
     assert draw_piece(logits, 0.0, 0.01) == 1  # temperature 0: the likeliest
@@ -76,14 +106,16 @@ def test_draws_follow_the_logits_and_the_temperature() -> None:
     assert cold[1] > warm[1] > 0.5 * 2000  # a lower temperature sharpens the choice
 
 
-def piece_model(Q: int = 4, n: int = 3, tau: float = 0.0, temperature: float = 1.0) -> DanceModel:
+def piece_model(
+    Q: int = 4, n: int = 3, tau: float = 0.0, temperature: float = 1.0, members: int = 1
+) -> DanceModel:
     torch.manual_seed(0)
     cfg = ModelConfig(arch="lstm-sa", n_features=28, pose_dim=P, hidden=8, lookback=3,
-                      pieces=Q, piece_length=n, piece_fade=tau,
+                      pieces=Q, piece_length=n, piece_fade=tau, piece_members=members,
                       piece_temperature=temperature)  # fmt: skip
     model = DanceModel(cfg).eval()
     with torch.no_grad():
-        model.piece_book.copy_(torch.randn(Q, n + 1, P))
+        model.piece_book.copy_(torch.randn(Q * members, n + 1, P))
         if tau:
             model.piece_join.copy_(torch.from_numpy(join_mask(pose_channel_names(DWM23))))
     return model
@@ -150,16 +182,23 @@ def test_a_slow_fade_carries_the_offset_on_and_leaves_the_root_velocities_alone(
 
 
 @pytest.mark.parametrize(
-    ("temperature", "tau", "own"),
-    [(1.0, 0.0, 1.0), (0.5, 0.0, 1.0), (0.0, 0.0, 1.0), (1.0, 6.0, 1.0), (2.0, 0.0, 0.25)],
+    ("temperature", "tau", "own", "members"),
+    [
+        (1.0, 0.0, 1.0, 1),
+        (0.5, 0.0, 1.0, 1),
+        (0.0, 0.0, 1.0, 1),
+        (1.0, 6.0, 1.0, 1),
+        (2.0, 0.0, 0.25, 1),
+        (1.0, 6.0, 1.0, 3),
+    ],  # fmt: skip
 )
 def test_the_compiled_step_draws_and_dances_the_pieces_the_torch_step_does(
-    temperature: float, tau: float, own: float
+    temperature: float, tau: float, own: float, members: int
 ) -> None:
     from livedance.model.faststep import FastStep
     from livedance.model.sampling import Draws
 
-    model = piece_model(Q=7, n=3, tau=tau, temperature=own)
+    model = piece_model(Q=7, n=3, tau=tau, temperature=own, members=members)
     with torch.no_grad():  # livelier logits than the initial ones, so that the draws vary
         model.head.weight.mul_(20.0)
     feats = np.random.default_rng(1).normal(size=(60, 28)).astype(np.float32)

@@ -49,8 +49,13 @@ class ModelConfig:
     pieces: int = 0  # LSTM archs, > 0: a categorical head over a codebook of this many real
     #   motion pieces (livedance.model.pieces), drawn and danced piece by piece; 0: dense head
     piece_length: int = 10  # frames per motion piece (with pieces)
+    piece_members: int = 1  # with pieces: real windows kept per piece (cluster); a draw dances
+    #   the one that starts nearest the fed-back pose (livedance.model.pieces)
     piece_temperature: float = 1.0  # with pieces: the temperature the logits are drawn at when
     #   the user's is 1 (the two multiply), the model's own setting, chosen on validation songs
+    piece_match: float = 0.0  # with pieces, > 0: at a draw, each piece's logit is lowered by
+    #   this times the mean squared distance (normalised units) of its first frame from the
+    #   fed-back pose on the joined channels (a continuity prior, as motion matching has); 0: none
     piece_fade: float = 0.0  # with pieces, > 0: the join offset fades exponentially with this
     #   time constant in frames, across pieces, and the root's step and turn (velocities) are
     #   not joined; 0: it fades out linearly within each piece, on every channel
@@ -79,11 +84,13 @@ class ModelConfig:
         if (
             self.pieces < 0
             or self.piece_length < 1
-            or self.piece_fade < 0
+            or self.piece_members < 1
+            or min(self.piece_fade, self.piece_match) < 0
             or not (self.piece_temperature > 0)
         ):
             raise ValueError(
-                "pieces and piece_fade must not be negative, piece_length must be at least 1, "
+                "pieces, piece_fade and piece_match must not be negative, piece_length must be "
+                "at least 1, "
                 "and piece_temperature above 0"
             )
         if self.pieces and (

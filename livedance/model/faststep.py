@@ -66,7 +66,8 @@ def weight_shapes(cfg: ModelConfig) -> dict[str, tuple[int, ...]]:
     shapes.update({"head.weight": (cfg.head_dim, H), "head.bias": (cfg.head_dim,)})
     if cfg.pieces:
         shapes.update(
-            piece_book=(cfg.pieces, cfg.piece_length + 1, P), piece_fade=(cfg.piece_length,)
+            piece_book=(cfg.pieces * cfg.piece_members, cfg.piece_length + 1, P),
+            piece_fade=(cfg.piece_length,),
         )
         if cfg.piece_fade:
             shapes.update(piece_join=(P,))
@@ -188,6 +189,8 @@ class FastStep:
             self.genre_std = np.zeros(0, np.float32)
         self.pose_to_decoder = cfg.pose_to_decoder
         self.piece_temperature = float(cfg.piece_temperature)
+        self.members = int(cfg.piece_members)
+        self.piece_match = float(cfg.piece_match)
         if cfg.pieces:
             self.book = _f32(w("piece_book"))  # (Q, length + 1, P)
             self.piece_fade = _f32(w("piece_fade"))  # (length,)
@@ -276,9 +279,11 @@ class FastStep:
             self.book,
             self.piece_fade,
             self.piece_join,
+            self.members,
             st.piece,
             st.piece_off,
             self.piece_temperature,
+            self.piece_match,
         )
         return out
 

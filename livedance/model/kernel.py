@@ -160,13 +160,23 @@ def _sample(yr, K, P, temperature, key, frame, prev, change, zs, rho):
 
 
 @_jit
-def _play(yr, Q, book, pfade, pjoin, pst, poff, temperature, u, prev):
+def _play(yr, Q, M, book, pfade, pjoin, pst, poff, temperature, match, u, prev):
     """prev = the next frame of the piece being danced, as ``DanceModel._play``: at a piece's
     start one is drawn from the logits ``yr[:Q]`` with the uniform ``u`` (``pieces.draw_piece``)
-    and the join offset ``poff`` from ``prev`` is set (on the channels ``pjoin`` keeps); ``pst``
-    (2,) is [piece, frame of it]."""
+    and the join offset ``poff`` from ``prev`` is set (on the channels ``pjoin`` keeps); with
+    ``match`` the logits are lowered by the continuity prior first; of the ``M`` members of the
+    drawn cluster the one that starts nearest ``prev`` is danced; ``pst`` (2,) is [codebook row,
+    frame of it]."""
     at = pst[1]
     if at == 0:
+        if match > 0.0:  # the continuity prior, as DanceModel._play
+            P = prev.shape[0]
+            for i in range(Q):
+                acc = np.float32(0.0)
+                for j in range(P):
+                    g = (prev[j] - book[i * M, 0, j]) * pjoin[j]
+                    acc += g * g
+                yr[i] -= np.float32(match) * (acc / np.float32(P))
         k = 0
         for i in range(1, Q):
             if yr[i] > yr[k]:
@@ -183,6 +193,16 @@ def _play(yr, Q, book, pfade, pjoin, pst, poff, temperature, u, prev):
                 if acc > u:
                     k = i
                     break
+        if M > 1:  # the member that starts nearest the pose
+            best, row = np.float32(np.inf), k * M
+            for m in range(M):
+                acc = np.float32(0.0)
+                for j in range(prev.shape[0]):
+                    g = (prev[j] - book[k * M + m, 0, j]) * pjoin[j]
+                    acc += g * g
+                if acc < best:
+                    best, row = acc, k * M + m
+            k = row
         pst[0] = k
         for j in range(prev.shape[0]):
             poff[j] = (prev[j] - book[k, 0, j]) * pjoin[j]
@@ -285,9 +305,11 @@ def run_frames(
     book,
     pfade,
     pjoin,
+    members,
     pst,
     poff,
     piece_temp,
+    piece_match,
 ):
     """Steps ``frames`` (T, F) through the network, poses into ``out`` (T, P); state in place.
 
@@ -307,7 +329,7 @@ def run_frames(
     xe = np.empty(F + NC + G + P, np.float32)
     ctx = np.empty(NC, np.float32)
     gp = np.empty(G, np.float32)
-    Q = book.shape[0]  # a piece head: its logits, then the codebook's pieces are danced
+    Q = book.shape[0] // members  # a piece head: its logits, then the codebook's pieces are danced
     n_head = K * (1 + 2 * P) if K > 0 else (Q if Q > 0 else P)
     xd = np.empty(d0x.shape[0], np.float32)  # attention context [, pose] [, genre]
     n_dp = H + P if pose_to_decoder else H
@@ -358,7 +380,7 @@ def run_frames(
             rng[1] += np.uint64(1)
             u = 0.5 * (1.0 + math.erf(zs[0] / np.sqrt(2.0)))
             tp = np.float64(temp[0]) * piece_temp
-            _play(yr, Q, book, pfade, pjoin, pst, poff, tp, u, prev)
+            _play(yr, Q, members, book, pfade, pjoin, pst, poff, tp, piece_match, u, prev)
         elif residual:
             for j in range(P):
                 prev[j] += yr[j]

@@ -208,7 +208,8 @@ class DanceModel(nn.Module):
                 self.genre_head = nn.Linear(H, cfg.genres)
             if cfg.pieces:  # the codebook of motion pieces (set by training, stored with weights)
                 W = cfg.piece_length + 1
-                self.register_buffer("piece_book", torch.zeros(cfg.pieces, W, cfg.pose_dim))
+                rows = cfg.pieces * cfg.piece_members  # the members of a piece are rows together
+                self.register_buffer("piece_book", torch.zeros(rows, W, cfg.pose_dim))
                 fading = fade(cfg.piece_length, cfg.piece_fade)
                 self.register_buffer("piece_fade", torch.from_numpy(fading))
                 if cfg.piece_fade:  # the channels joined on (set by training: not velocities)
@@ -334,10 +335,17 @@ class DanceModel(nn.Module):
         ``prev``). A row at the start of a piece draws one from ``logits`` (B, Q): with ``u`` (one
         stream: the frame's uniform of ``sampling.Draws``) exactly as the compiled step draws,
         else from torch's generator, at ``temperature`` times the model's ``piece_temperature``;
-        temperature 0 takes the likeliest. See ``livedance.pieces``.
+        temperature 0 takes the likeliest. With ``piece_match`` the logits are lowered by the
+        continuity prior first. See ``livedance.pieces``.
         """
+        cfg = self.config
         at, book = old["piece_at"], self.piece_book
-        temperature = temperature * self.config.piece_temperature
+        temperature = temperature * cfg.piece_temperature
+        if cfg.piece_match:  # the continuity prior: pieces that start near the pose
+            gap = prev.unsqueeze(1) - book[:: cfg.piece_members, 0].unsqueeze(0)  # (B, Q, P)
+            if cfg.piece_fade:
+                gap = gap * self.piece_join
+            logits = logits - cfg.piece_match * (gap * gap).mean(2)
         start = at == 0
         if u is not None:
             drawn = torch.tensor([draw_piece(logits[0].double().numpy(), temperature, u)])
@@ -345,6 +353,13 @@ class DanceModel(nn.Module):
             drawn = logits.argmax(1)
         else:
             drawn = torch.multinomial(torch.softmax(logits.detach() / temperature, 1), 1)[:, 0]
+        M = cfg.piece_members
+        if M > 1:  # the member of the drawn cluster that starts nearest the pose
+            rows = drawn.unsqueeze(1) * M + torch.arange(M)  # (B, M)
+            gap = prev.unsqueeze(1) - book[rows, 0]  # (B, M, P)
+            if cfg.piece_fade:
+                gap = gap * self.piece_join
+            drawn = rows.gather(1, (gap * gap).sum(2).argmin(1, keepdim=True))[:, 0]
         piece = torch.where(start, drawn, old["piece"])
         join = prev - book[piece, 0]
         if self.config.piece_fade:
@@ -366,7 +381,7 @@ class DanceModel(nn.Module):
         win = poses.unfold(1, n + 1, 1).transpose(2, 3).reshape(B, T - n, -1)  # (B, T-n, W*P)
         book = self.piece_book.reshape(len(self.piece_book), -1)  # (Q, W*P)
         d = (win * win).sum(2, keepdim=True) - 2.0 * win @ book.T + (book * book).sum(1)
-        best = d.argmin(2)  # (B, T-n): windows starting at frame 0 .. T-n-1, i.e. t = 1 .. T-n
+        best = d.argmin(2) // self.config.piece_members  # (B, T-n): the cluster, for t = 1 .. T-n
         if mask is not None:
             known = mask.all(2).to(torch.int64).unfold(1, n + 1, 1).sum(2) == n + 1
             best = torch.where(known, best, torch.full_like(best, -1))

@@ -9,8 +9,11 @@ blur; a draw among real pieces is a real move (the argument of MoGlow and Bailan
   (the frame before the piece, then the piece) from every training song, clustered by k-means
   (k-means++ start, seeded), and each cluster replaced by the real window nearest its centre (a
   medoid: a centre is an average of windows, so it moves less than any of them).
-- **Labels** (``DanceModel.piece_labels``): the piece of frame t is the nearest window to the
-  truth's frames t-1 .. t+length-1, in the same units; the head learns it by cross-entropy at
+- **Members** (``piece_members`` > 1): each cluster keeps that many of its real windows, the
+  medoid and others whose first frames lie far apart; the head draws a cluster, and the stream
+  dances the member that starts nearest its pose, so that the join's offset is small.
+- **Labels** (``DanceModel.piece_labels``): the piece of frame t is the cluster of the nearest
+  window of the codebook to the truth's frames t-1 .. t+length-1, in the same units; the head learns it by cross-entropy at
   every frame, so a piece can start at any frame, as it does in a stream.
 - **Playback** (``DanceModel.step``, with ``draw_piece`` and ``fade``): when a piece is drawn at
   fed-back pose ``prev``, the offset between ``prev`` and the piece's first frame (the frame
@@ -65,9 +68,13 @@ def fit_pieces(
     seed: int = 0,
     iterations: int = 15,
     init_sample: int = 8000,
+    members: int = 1,
 ) -> np.ndarray:
-    """The codebook: ``count`` real windows (count, length + 1, P) float32, see the module
-    docstring. Deterministic for a seed (one BLAS thread gives the same floats every run)."""
+    """The codebook: ``count`` clusters of ``members`` real windows each, (count * members,
+    length + 1, P) float32, cluster by cluster; see the module docstring. A cluster's first
+    member is its medoid, the others are windows of the cluster chosen farthest apart by their
+    first frame (so that a draw finds one that starts near the pose); a cluster of fewer windows
+    repeats its medoid. Deterministic for a seed (one BLAS thread gives the same floats)."""
     X3 = piece_windows(poses, masks, length)
     N = len(X3)
     if N < count:
@@ -94,8 +101,26 @@ def fit_pieces(
         n = np.bincount(label, minlength=count)
         filled = n > 0
         centres[filled] = (sums[filled] / n[filled, None]).astype(np.float32)
-    medoid = _sq_dist(X, centres, xx).argmin(0)  # the real window nearest each centre
-    return np.ascontiguousarray(X3[medoid], dtype=np.float32)
+    d = _sq_dist(X, centres, xx)
+    medoid = d.argmin(0)  # the real window nearest each centre
+    if members == 1:
+        return np.ascontiguousarray(X3[medoid], dtype=np.float32)
+    label = d.argmin(1)
+    chosen = []
+    for q in range(count):
+        inside = np.flatnonzero(label == q)
+        first = X3[inside, 0] if len(inside) else X3[medoid[q : q + 1], 0]  # (n, P)
+        pick = [int(medoid[q])]
+        near = ((X3[inside, 0] - X3[medoid[q], 0]) ** 2).sum(1) if len(inside) else np.zeros(0)
+        while len(pick) < members:
+            if len(inside) <= len(pick) - 1 or not len(near) or near.max() <= 0:
+                pick.append(int(medoid[q]))  # too few windows: the medoid again
+                continue
+            i = int(near.argmax())
+            pick.append(int(inside[i]))
+            near = np.minimum(near, ((first - first[i]) ** 2).sum(1))
+        chosen.extend(pick)
+    return np.ascontiguousarray(X3[np.array(chosen)], dtype=np.float32)
 
 
 def draw_piece(logits: np.ndarray, temperature: float, u: float) -> int:

@@ -624,6 +624,7 @@ def train_model(
             model_config.pieces,
             model_config.piece_length,
             seed=cfg.seed,
+            members=model_config.piece_members,
         )
         with torch.no_grad():
             model.piece_book.copy_(torch.from_numpy(book))
