@@ -91,6 +91,13 @@ def test_a_draw_dances_the_member_that_starts_nearest_the_pose_and_labels_name_c
     y, st = model.step(torch.zeros(28), st, draws=(0.5, np.zeros(P)))
     assert int(st["piece"][0]) == 4
     torch.testing.assert_close(y, book[4, 1] + 0.01 * (2 / 3))
+    model.config.piece_velocity = 1e6  # now the first change decides: member 2 moves as the dance
+    for at, want in ((1, 4), (0, 5)):  # mid-piece no new choice; at a piece's start member 2
+        st["piece_at"] = torch.full((1,), at)
+        st["prev"] = book[4, 0][None].clone()
+        st["piece_vel"] = (book[5, 1] - book[5, 0])[None].clone()
+        _, st = model.step(torch.zeros(28), st, draws=(0.5, np.zeros(P)))
+        assert int(st["piece"][0]) == want
     stream = torch.cat([book[5], book[1]])  # member 2 of cluster 1, then member 1 of cluster 0
     lab = model.piece_labels(stream[None])[0]
     assert lab[1] == 1 and lab[5] == 0
@@ -190,7 +197,8 @@ def test_a_slow_fade_carries_the_offset_on_and_leaves_the_root_velocities_alone(
         (1.0, 6.0, 1.0, 1),
         (2.0, 0.0, 0.25, 1),
         (1.0, 6.0, 1.0, 3),
-    ],  # fmt: skip
+        (1.0, 6.0, 1.0, -3),  # members matched on the last change too
+    ],
 )
 def test_the_compiled_step_draws_and_dances_the_pieces_the_torch_step_does(
     temperature: float, tau: float, own: float, members: int
@@ -198,7 +206,8 @@ def test_the_compiled_step_draws_and_dances_the_pieces_the_torch_step_does(
     from livedance.model.faststep import FastStep
     from livedance.model.sampling import Draws
 
-    model = piece_model(Q=7, n=3, tau=tau, temperature=own, members=members)
+    model = piece_model(Q=7, n=3, tau=tau, temperature=own, members=abs(members))
+    model.config.piece_velocity = 4.0 if members < 0 else 0.0
     with torch.no_grad():  # livelier logits than the initial ones, so that the draws vary
         model.head.weight.mul_(20.0)
     feats = np.random.default_rng(1).normal(size=(60, 28)).astype(np.float32)

@@ -51,6 +51,8 @@ class ModelConfig:
     piece_length: int = 10  # frames per motion piece (with pieces)
     piece_members: int = 1  # with pieces: real windows kept per piece (cluster); a draw dances
     #   the one that starts nearest the fed-back pose (livedance.model.pieces)
+    piece_velocity: float = 0.0  # with piece_members: the member chosen also matches the
+    #   dance's last frame-to-frame change with its own first one, weighted by this; 0: the pose only
     piece_temperature: float = 1.0  # with pieces: the temperature the logits are drawn at when
     #   the user's is 1 (the two multiply), the model's own setting, chosen on validation songs
     piece_match: float = 0.0  # with pieces, > 0: at a draw, each piece's logit is lowered by
@@ -85,7 +87,7 @@ class ModelConfig:
             self.pieces < 0
             or self.piece_length < 1
             or self.piece_members < 1
-            or min(self.piece_fade, self.piece_match) < 0
+            or min(self.piece_fade, self.piece_match, self.piece_velocity) < 0
             or not (self.piece_temperature > 0)
         ):
             raise ValueError(

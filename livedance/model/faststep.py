@@ -121,6 +121,7 @@ class FastState:
         self.zs = np.zeros(fs.P + 1)  # the draws, smoothed across frames (sampling.Draws)
         self.piece = np.zeros(2, np.int64)  # a piece head: the piece danced, the frame of it next
         self.piece_off = np.zeros(P, np.float32)  # ... and the join offset
+        self.piece_vel = np.zeros(P, np.float32)  # ... and the last frame-to-frame change
         C, NL = len(fs.ctx_ch), len(fs.ctx_lags)
         self.ctx_mean = np.zeros(C)  # the music context: weighted means, variances ...
         self.ctx_var = np.zeros(C)
@@ -190,6 +191,7 @@ class FastStep:
         self.pose_to_decoder = cfg.pose_to_decoder
         self.piece_temperature = float(cfg.piece_temperature)
         self.members = int(cfg.piece_members)
+        self.piece_velocity = float(cfg.piece_velocity)
         self.piece_match = float(cfg.piece_match)
         if cfg.pieces:
             self.book = _f32(w("piece_book"))  # (Q, length + 1, P)
@@ -282,6 +284,8 @@ class FastStep:
             self.members,
             st.piece,
             st.piece_off,
+            st.piece_vel,
+            self.piece_velocity,
             self.piece_temperature,
             self.piece_match,
         )

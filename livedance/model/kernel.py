@@ -160,13 +160,14 @@ def _sample(yr, K, P, temperature, key, frame, prev, change, zs, rho):
 
 
 @_jit
-def _play(yr, Q, M, book, pfade, pjoin, pst, poff, temperature, match, u, prev):
+def _play(yr, Q, M, book, pfade, pjoin, pst, poff, pvel, wv, temperature, match, u, prev):
     """prev = the next frame of the piece being danced, as ``DanceModel._play``: at a piece's
     start one is drawn from the logits ``yr[:Q]`` with the uniform ``u`` (``pieces.draw_piece``)
     and the join offset ``poff`` from ``prev`` is set (on the channels ``pjoin`` keeps); with
     ``match`` the logits are lowered by the continuity prior first; of the ``M`` members of the
-    drawn cluster the one that starts nearest ``prev`` is danced; ``pst`` (2,) is [codebook row,
-    frame of it]."""
+    drawn cluster the one that starts nearest ``prev`` is danced (and with ``wv`` > 0 whose first
+    change is nearest the last change ``pvel``, kept here); ``pst`` (2,) is [codebook row, frame
+    of it]."""
     at = pst[1]
     if at == 0:
         if match > 0.0:  # the continuity prior, as DanceModel._play
@@ -198,8 +199,12 @@ def _play(yr, Q, M, book, pfade, pjoin, pst, poff, temperature, match, u, prev):
             for m in range(M):
                 acc = np.float32(0.0)
                 for j in range(prev.shape[0]):
-                    g = (prev[j] - book[k * M + m, 0, j]) * pjoin[j]
-                    acc += g * g
+                    g = prev[j] - book[k * M + m, 0, j]
+                    c = g * g
+                    if wv > 0.0:
+                        dv = pvel[j] - (book[k * M + m, 1, j] - book[k * M + m, 0, j])
+                        c += np.float32(wv) * dv * dv
+                    acc += c * pjoin[j]
                 if acc < best:
                     best, row = acc, k * M + m
             k = row
@@ -209,7 +214,9 @@ def _play(yr, Q, M, book, pfade, pjoin, pst, poff, temperature, match, u, prev):
     k = pst[0]
     w = pfade[at]
     for j in range(prev.shape[0]):
-        prev[j] = book[k, at + 1, j] + poff[j] * w
+        f = book[k, at + 1, j] + poff[j] * w
+        pvel[j] = f - prev[j]
+        prev[j] = f
     pst[1] = (at + 1) % pfade.shape[0]
 
 
@@ -308,6 +315,8 @@ def run_frames(
     members,
     pst,
     poff,
+    pvel,
+    piece_vel_w,
     piece_temp,
     piece_match,
 ):
@@ -380,7 +389,8 @@ def run_frames(
             rng[1] += np.uint64(1)
             u = 0.5 * (1.0 + math.erf(zs[0] / np.sqrt(2.0)))
             tp = np.float64(temp[0]) * piece_temp
-            _play(yr, Q, members, book, pfade, pjoin, pst, poff, tp, piece_match, u, prev)
+            _play(yr, Q, members, book, pfade, pjoin, pst, poff, pvel, piece_vel_w, tp,
+                  piece_match, u, prev)  # fmt: skip
         elif residual:
             for j in range(P):
                 prev[j] += yr[j]

@@ -245,6 +245,7 @@ class DanceModel(nn.Module):
                 st["piece"] = torch.zeros(batch, dtype=torch.long, device=dev)
                 st["piece_at"] = torch.zeros(batch, dtype=torch.long, device=dev)
                 st["piece_off"] = torch.zeros(batch, cfg.pose_dim, device=dev)
+                st["piece_vel"] = torch.zeros(batch, cfg.pose_dim, device=dev)  # last change
         elif cfg.arch == "sa":
             st["window"] = torch.zeros(batch, cfg.lookback, cfg.hidden, device=dev)
         else:
@@ -357,9 +358,13 @@ class DanceModel(nn.Module):
         if M > 1:  # the member of the drawn cluster that starts nearest the pose
             rows = drawn.unsqueeze(1) * M + torch.arange(M)  # (B, M)
             gap = prev.unsqueeze(1) - book[rows, 0]  # (B, M, P)
+            cost = gap * gap
+            if cfg.piece_velocity:  # ... and whose first change is nearest the dance's last
+                dv = old["piece_vel"].unsqueeze(1) - (book[rows, 1] - book[rows, 0])
+                cost = cost + cfg.piece_velocity * dv * dv
             if cfg.piece_fade:
-                gap = gap * self.piece_join
-            drawn = rows.gather(1, (gap * gap).sum(2).argmin(1, keepdim=True))[:, 0]
+                cost = cost * self.piece_join
+            drawn = rows.gather(1, cost.sum(2).argmin(1, keepdim=True))[:, 0]
         piece = torch.where(start, drawn, old["piece"])
         join = prev - book[piece, 0]
         if self.config.piece_fade:
@@ -367,6 +372,7 @@ class DanceModel(nn.Module):
         off = torch.where(start.unsqueeze(1), join, old["piece_off"])
         frame = book[piece, at + 1] + off * self.piece_fade[at].unsqueeze(1)
         new.update(piece=piece, piece_off=off, piece_at=(at + 1) % self.config.piece_length)
+        new["piece_vel"] = frame - prev
         new["prev"] = frame
         return frame
 
