@@ -281,3 +281,13 @@ def test_a_piece_head_needs_an_lstm_and_no_other_sampling() -> None:
         ModelConfig(arch="cnn", pieces=4)
     with pytest.raises(ValueError, match="piece head"):
         ModelConfig(pieces=4, feedback_noise=0.1)
+
+
+def test_the_piece_recipe_config_is_valid_for_piece_training() -> None:
+    from livedance.train.config import load_config
+    from livedance.train.loop import _check_piece_training
+
+    run = load_config(Path(__file__).parents[1] / "configs" / "lstm-sa-pieces.toml")
+    mc = run.model_config(28, P)
+    assert mc.pieces == 512 and mc.piece_members == 8 and mc.feedback_noise == 0
+    _check_piece_training(run.train, mc)  # no pose term on, chunks longer than a piece

@@ -118,6 +118,22 @@ def _normals(key, frame, P, zs, rho):
 
 
 @_jit
+def _categorical(yr, K, k, temperature, u):
+    """The index drawn from the logits ``yr[:K]`` (``k`` the largest) at ``temperature`` by the
+    uniform ``u``: the inverse CDF, summed in float64 in order (``pieces.draw_piece``)."""
+    mx = np.float64(yr[k])
+    tot = 0.0
+    for i in range(K):
+        tot += np.exp((np.float64(yr[i]) - mx) / temperature)
+    acc = 0.0
+    for i in range(K):
+        acc += np.exp((np.float64(yr[i]) - mx) / temperature) / tot
+        if acc > u:
+            return i
+    return K - 1
+
+
+@_jit
 def _sample(yr, K, P, temperature, key, frame, prev, change, zs, rho):
     """prev = a draw of the mixture in ``yr`` (logits, means, log stds), in place; with
     ``change`` the means are changes from ``prev``.
@@ -139,17 +155,7 @@ def _sample(yr, K, P, temperature, key, frame, prev, change, zs, rho):
             prev[j] += yr[mu0 + j]
         return
     u = 0.5 * (1.0 + math.erf(zs[0] / np.sqrt(2.0)))
-    mx = np.float64(yr[k])
-    tot = 0.0
-    for i in range(K):
-        tot += np.exp((np.float64(yr[i]) - mx) / temperature)
-    acc = 0.0
-    k = K - 1
-    for i in range(K):
-        acc += np.exp((np.float64(yr[i]) - mx) / temperature) / tot
-        if acc > u:
-            k = i
-            break
+    k = _categorical(yr, K, k, temperature, u)
     mu0 = K + k * P
     ls0 = K + K * P + k * P
     t32 = np.float32(temperature)
@@ -183,17 +189,7 @@ def _play(yr, Q, M, book, pfade, pjoin, pst, poff, pvel, wv, temperature, match,
             if yr[i] > yr[k]:
                 k = i
         if temperature > 0.0:
-            mx = np.float64(yr[k])
-            tot = 0.0
-            for i in range(Q):
-                tot += np.exp((np.float64(yr[i]) - mx) / temperature)
-            acc = 0.0
-            k = Q - 1
-            for i in range(Q):
-                acc += np.exp((np.float64(yr[i]) - mx) / temperature) / tot
-                if acc > u:
-                    k = i
-                    break
+            k = _categorical(yr, Q, k, temperature, u)
         if M > 1:  # the member that starts nearest the pose
             best, row = np.float32(np.inf), k * M
             for m in range(M):

@@ -32,6 +32,19 @@ from livedance.errors import ConfigError
 from livedance.model.network import ModelConfig
 
 DATA_DERIVED = ("n_features", "pose_dim")
+# the weights of the terms on the generated poses (a piece head, which learns by cross-entropy
+# alone, needs them all at 0: livedance.train.loop)
+POSE_TERM_WEIGHTS: tuple[str, ...] = (
+    "velocity_weight",
+    "speed_weight",
+    "bone_weight",
+    "rhythm_weight",
+    "accel_weight",
+    "band_weight",
+    "envelope_weight",
+    "style_weight",
+    "floor_weight",
+)
 
 
 @dataclass
@@ -106,21 +119,7 @@ class TrainConfig:
         for name in ("lr", "grad_clip"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"train.{name} must be positive, not {getattr(self, name)}")
-        for name in (
-            "noise",
-            "velocity_weight",
-            "speed_weight",
-            "bone_weight",
-            "rhythm_weight",
-            "accel_weight",
-            "band_weight",
-            "envelope_weight",
-            "style_weight",
-            "floor_weight",
-            "max_minutes",
-            "genre_balance",
-            "genre_weight",
-        ):
+        for name in ("noise", *POSE_TERM_WEIGHTS, "max_minutes", "genre_balance", "genre_weight"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"train.{name} must not be negative")
         if not (

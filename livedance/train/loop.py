@@ -57,7 +57,7 @@ from livedance.model.poses import encode_poses, pose_channel_names
 from livedance.model.rig import Rig, rig_for_training
 from livedance.model.sampling import context_indices, fit_genre_estimator, music_context
 from livedance.skeleton import Skeleton
-from livedance.train.config import RunConfig, TrainConfig
+from livedance.train.config import POSE_TERM_WEIGHTS, RunConfig, TrainConfig
 from livedance.train.style import StyleCritic, autocorrelation, joint_speeds
 
 STD_FLOOR = 1e-3
@@ -541,23 +541,10 @@ def evaluate(
     return total / max(n, 1)
 
 
-PIECE_FREE_TERMS: tuple[str, ...] = (
-    "velocity_weight",
-    "speed_weight",
-    "bone_weight",
-    "rhythm_weight",
-    "accel_weight",
-    "band_weight",
-    "envelope_weight",
-    "floor_weight",
-    "style_weight",
-)
-
-
 def _check_piece_training(cfg: TrainConfig, model_config: ModelConfig) -> None:
     """A piece head learns by cross-entropy alone: the pose terms have no gradient through the
     pieces it dances, so they must be off; its chunks must be longer than a piece."""
-    on = [k for k in PIECE_FREE_TERMS if getattr(cfg, k) > 0]
+    on = [k for k in POSE_TERM_WEIGHTS if getattr(cfg, k) > 0]
     if on:
         raise ConfigError(
             f"train.{on[0]} must be 0 for a model with pieces (it learns by cross-entropy only)"
