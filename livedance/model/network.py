@@ -377,8 +377,9 @@ class DanceModel(nn.Module):
         return frame
 
     def piece_labels(self, poses: Tensor, mask: Tensor | None = None) -> Tensor:
-        """(B, T) long: the codebook piece nearest the truth's frames t-1 .. t+length-1 (the
-        piece to start at frame t), -1 where that window leaves the chunk or is not all known."""
+        """(B, T) long: the piece (cluster) of the codebook window nearest the truth's frames
+        t-1 .. t+length-1 (the piece to start at frame t), -1 where that window leaves the chunk
+        or is not all known."""
         B, T, P = poses.shape
         n = self.config.piece_length
         labels = torch.full((B, T), -1, dtype=torch.long, device=poses.device)
