@@ -291,3 +291,25 @@ def test_the_piece_recipe_config_is_valid_for_piece_training() -> None:
     mc = run.model_config(28, P)
     assert mc.pieces == 512 and mc.piece_members == 8 and mc.feedback_noise == 0
     _check_piece_training(run.train, mc)  # no pose term on, chunks longer than a piece
+
+
+def test_ground_data_puts_each_songs_lowest_foot_on_its_floor(dwm_dir) -> None:
+    from livedance.data import load_dataset
+    from livedance.features import FeatureConfig
+    from livedance.model.ground import foot_heights
+    from livedance.train.loop import grounded
+
+    seqs = [s for s in load_dataset(str(dwm_dir), feature_config=FeatureConfig(), progress=False)
+            if s.name in ("DANCE_C_4", "DANCE_W_31", "DANCE_T_5")]  # fmt: skip
+    before = [np.median(foot_heights(DWM23, s.poses, s.root)) for s in seqs]
+    after = grounded(seqs)
+    for s, g, b in zip(seqs, after, before):
+        h = foot_heights(DWM23, g.poses, g.root)
+        assert h.min() >= -1e-5 and np.median(h) <= 0.03  # on its floor
+        np.testing.assert_array_equal(g.root[:, [0, 2]], s.root[:, [0, 2]])  # travel untouched
+        assert g.poses is s.poses  # the data is not copied, only the root's height changes
+    assert max(abs(b) for b in before) > 0.03  # the capture's own floor wanders
+    small = ModelConfig(n_features=28, pose_dim=P, hidden=8, lookback=3)
+    res = train_model(dwm_sequences(2)[:1], dwm_sequences(2)[1:], small,
+                      tiny_train(ground_data=True), DWM23, progress=False)  # fmt: skip
+    assert all(math.isfinite(v) for v in res.history["train"])

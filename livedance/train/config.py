@@ -62,6 +62,9 @@ class TrainConfig:
     chunk_end: int = 0  # ... and the chunk to this many frames (0: ``chunk`` throughout) ...
     grow_epochs: int = 0  # ... linearly over this many epochs after the warm-up
     burn_in: int = 0  # frames the network dances freely (no gradient) before each chunk
+    ground_data: bool = False  # the songs' root height is taken above their own floor (the run
+    #   paths' Grounder) before training: the capture's floor wanders 4-45 cm from song to song,
+    #   which a piece head would carry into its joins between pieces of different songs
     carry_chunks: int = 0  # each batch row dances this many consecutive chunks of one song,
     #   its state carried on (detached) from chunk to chunk; 0: every chunk from a fresh state
     warmup_epochs: int = 2  # epochs of pure teacher forcing before auto-conditioning starts

@@ -32,6 +32,7 @@ Statistics for normalisation come from the training split only and go into the c
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -44,7 +45,7 @@ from livedance.atomic import atomic_path, check_writable_dir
 from livedance.errors import ConfigError, DataError
 from livedance.features import FeatureConfig
 from livedance.model.checkpoint import Normalisation, save_checkpoint
-from livedance.model.ground import FOOT_JOINTS
+from livedance.model.ground import FOOT_JOINTS, Grounder
 from livedance.model.network import (
     DanceModel,
     ModelConfig,
@@ -541,6 +542,19 @@ def evaluate(
     return total / max(n, 1)
 
 
+def grounded(seqs: list) -> list:
+    """Copies of Sequences ``seqs`` whose root height is above their own floor (``Grounder``,
+    as the run paths ground a dance), for ``train.ground_data``."""
+    return [
+        s
+        if s.root is None
+        else dataclasses.replace(
+            s, root=np.asarray(Grounder(s.skeleton, s.fps).run(s.poses, s.root), np.float32)
+        )
+        for s in seqs
+    ]
+
+
 def _check_piece_training(cfg: TrainConfig, model_config: ModelConfig) -> None:
     """A piece head learns by cross-entropy alone: the pose terms have no gradient through the
     pieces it dances, so they must be off; its chunks must be longer than a piece."""
@@ -568,6 +582,8 @@ def train_model(
     """Train on Sequences ``train``, early-stop on ``val``; returns the best model."""
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
+    if cfg.ground_data:
+        train, val = grounded(train), grounded(val)
     norm = compute_norm(train, skeleton)
     tr = prepare(train, norm, skeleton, model_config.context, model_config.context_means)
     va = prepare(val, norm, skeleton, model_config.context, model_config.context_means)
