@@ -303,7 +303,7 @@ def test_ground_data_puts_each_songs_lowest_foot_on_its_floor(dwm_dir) -> None:
             if s.name in ("DANCE_C_4", "DANCE_W_31", "DANCE_T_5")]  # fmt: skip
     before = [np.median(foot_heights(DWM23, s.poses, s.root)) for s in seqs]
     after = grounded(seqs)
-    for s, g, b in zip(seqs, after, before):
+    for s, g in zip(seqs, after):
         h = foot_heights(DWM23, g.poses, g.root)
         assert h.min() >= -1e-5 and np.median(h) <= 0.03  # on its floor
         np.testing.assert_array_equal(g.root[:, [0, 2]], s.root[:, [0, 2]])  # travel untouched
