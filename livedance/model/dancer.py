@@ -97,8 +97,8 @@ class Dancer:
 
     @property
     def samples(self) -> bool:
-        """Whether the model samples its poses (a mixture head); if not, seed and temperature
-        change nothing."""
+        """Whether the model samples its poses (a mixture head, noise on the fed-back pose, or a
+        piece head); if not, seed and temperature change nothing."""
         cfg = self.config
         return cfg.mixtures > 0 or cfg.feedback_noise > 0 or cfg.pieces > 0
 

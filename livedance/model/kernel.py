@@ -106,11 +106,12 @@ def _uniform(key, n):
 
 
 @_jit
-def _normals(key, frame, P, zs, rho):
-    """The P + 1 normals of frame ``frame`` into ``zs``, smoothed across frames (AR(1))."""
+def _normals(key, frame, P, zs, rho, n_first):
+    """The first ``n_first`` of the P + 1 normals of frame ``frame`` into ``zs``, smoothed across
+    frames (AR(1)); the others are left as they are (a piece head needs only the first)."""
     base = frame * (2 + 2 * P)
     c = np.sqrt(1.0 - rho * rho)
-    for j in range(P + 1):
+    for j in range(n_first):
         u1 = _uniform(key, base + 2 * j)
         u2 = _uniform(key, base + 2 * j + 1)
         n = np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
@@ -142,7 +143,7 @@ def _sample(yr, K, P, temperature, key, frame, prev, change, zs, rho):
     stream, two each (the component's first); ``zs`` (P + 1,) holds them smoothed across frames
     (AR(1) with ``rho``), as ``sampling.Draws`` does.
     """
-    _normals(key, frame, P, zs, rho)
+    _normals(key, frame, P, zs, rho, P + 1)
     k = 0
     for i in range(1, K):
         if yr[i] > yr[k]:
@@ -381,7 +382,7 @@ def run_frames(
                     zs, rho)  # fmt: skip
             rng[1] += np.uint64(1)
         elif Q > 0:
-            _normals(rng[0], np.int64(rng[1]), P, zs, rho)
+            _normals(rng[0], np.int64(rng[1]), P, zs, rho, 1)  # the draw's normal only
             rng[1] += np.uint64(1)
             u = 0.5 * (1.0 + math.erf(zs[0] / np.sqrt(2.0)))
             tp = np.float64(temp[0]) * piece_temp
@@ -396,7 +397,7 @@ def run_frames(
         out[t] = prev
         if K == 0 and feed_noise > 0.0:  # sampling by noise on the fed-back pose only
             tn = np.float64(temp[0])
-            _normals(rng[0], np.int64(rng[1]), P, zs, rho)
+            _normals(rng[0], np.int64(rng[1]), P, zs, rho, P + 1)
             rng[1] += np.uint64(1)
             if tn > 0.0:
                 a = np.float32(tn * feed_noise)

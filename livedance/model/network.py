@@ -344,9 +344,7 @@ class DanceModel(nn.Module):
         temperature = temperature * cfg.piece_temperature
         if cfg.piece_match:  # the continuity prior: pieces that start near the pose
             gap = prev.unsqueeze(1) - book[:: cfg.piece_members, 0].unsqueeze(0)  # (B, Q, P)
-            if cfg.piece_fade:
-                gap = gap * self.piece_join
-            logits = logits - cfg.piece_match * (gap * gap).mean(2)
+            logits = logits - cfg.piece_match * self._joined(gap * gap).mean(2)
         start = at == 0
         if u is not None:
             drawn = torch.tensor([draw_piece(logits[0].double().numpy(), temperature, u)])
@@ -362,19 +360,19 @@ class DanceModel(nn.Module):
             if cfg.piece_velocity:  # ... and whose first change is nearest the dance's last
                 dv = old["piece_vel"].unsqueeze(1) - (book[rows, 1] - book[rows, 0])
                 cost = cost + cfg.piece_velocity * dv * dv
-            if cfg.piece_fade:
-                cost = cost * self.piece_join
-            drawn = rows.gather(1, cost.sum(2).argmin(1, keepdim=True))[:, 0]
+            drawn = rows.gather(1, self._joined(cost).sum(2).argmin(1, keepdim=True))[:, 0]
         piece = torch.where(start, drawn, old["piece"])
-        join = prev - book[piece, 0]
-        if self.config.piece_fade:
-            join = join * self.piece_join
-        off = torch.where(start.unsqueeze(1), join, old["piece_off"])
+        off = torch.where(start.unsqueeze(1), self._joined(prev - book[piece, 0]), old["piece_off"])
         frame = book[piece, at + 1] + off * self.piece_fade[at].unsqueeze(1)
-        new.update(piece=piece, piece_off=off, piece_at=(at + 1) % self.config.piece_length)
+        new.update(piece=piece, piece_off=off, piece_at=(at + 1) % cfg.piece_length)
         new["piece_vel"] = frame - prev
         new["prev"] = frame
         return frame
+
+    def _joined(self, x: Tensor) -> Tensor:
+        """``x`` (..., P) on the channels a join offsets only (``piece_join``; with a linear fade
+        every channel)."""
+        return x * self.piece_join if self.config.piece_fade else x
 
     def piece_labels(self, poses: Tensor, mask: Tensor | None = None) -> Tensor:
         """(B, T) long: the piece (cluster) of the codebook window nearest the truth's frames

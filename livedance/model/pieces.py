@@ -103,18 +103,16 @@ def fit_pieces(
         centres[filled] = (sums[filled] / n[filled, None]).astype(np.float32)
     d = _sq_dist(X, centres, xx)
     medoid = d.argmin(0)  # the real window nearest each centre
-    if members == 1:
-        return np.ascontiguousarray(X3[medoid], dtype=np.float32)
     label = d.argmin(1)
     chosen = []
-    for q in range(count):
+    for q in range(count):  # farthest-point sampling of first frames, from the medoid
         inside = np.flatnonzero(label == q)
-        first = X3[inside, 0] if len(inside) else X3[medoid[q : q + 1], 0]  # (n, P)
+        first = X3[inside, 0]  # (n, P)
+        near = ((first - X3[medoid[q], 0]) ** 2).sum(1)  # to the nearest member chosen
         pick = [int(medoid[q])]
-        near = ((X3[inside, 0] - X3[medoid[q], 0]) ** 2).sum(1) if len(inside) else np.zeros(0)
         while len(pick) < members:
-            if len(inside) <= len(pick) - 1 or not len(near) or near.max() <= 0:
-                pick.append(int(medoid[q]))  # too few windows: the medoid again
+            if not len(near) or near.max() <= 0:  # no window left apart: the medoid again
+                pick.append(int(medoid[q]))
                 continue
             i = int(near.argmax())
             pick.append(int(inside[i]))
