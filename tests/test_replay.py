@@ -33,13 +33,16 @@ def test_replay_shared_song_counts_and_moves(song, dancer):
 
 
 def test_replay_uses_the_live_step(song, dancer):
-    """Offline replay equals stepping the live extractor's frames one by one."""
+    """Offline replay equals stepping the live extractor's frames one by one, then the live
+    path's grounding (model.ground: the floor, and a leg bent where a foot would go below it)."""
     from livedance.features import extract_file
+    from livedance.model.ground import Grounder
 
     rep = replay_song(song, dancer, start=5.0, duration=4.0, progress=False)
     feats = extract_file(song, dancer.feature_config, start=5.0, duration=4.0)
-    joints, _ = dancer.generate(feats)
+    joints, root = Grounder(dancer.skeleton, dancer.fps).run(*dancer.generate(feats))
     np.testing.assert_allclose(rep.poses.poses, joints, atol=1e-4)
+    np.testing.assert_allclose(rep.poses.root, root, atol=1e-4)
 
 
 def digest(path) -> str:
@@ -149,14 +152,18 @@ def test_demo_writes_video_and_poses(tmp_path):
 
 def test_replay_equals_the_live_step_frame_by_frame(song, dancer):
     """The offline path (features in blocks, the model on its own thread, ``Dancer.run`` per
-    piece) gives the poses that ``Dancer.step`` gives frame by frame, as live does."""
+    piece) gives the poses that ``Dancer.step`` then ``Grounder.step`` give frame by frame, as
+    live does (its grounding hook)."""
     from livedance.features import extract_file
+    from livedance.model.ground import Grounder
 
     rep = replay_song(song, dancer, start=30.0, duration=6.0, seed=3, progress=False)
     feats = extract_file(song, dancer.feature_config, start=30.0, duration=6.0)
     dancer.reset(3)
-    stepped = np.stack([dancer.step(f)[0] for f in feats])
-    np.testing.assert_allclose(rep.poses.poses, stepped, atol=1e-4)
+    grounder = Grounder(dancer.skeleton, dancer.fps)
+    stepped = [grounder.step(*dancer.step(f)) for f in feats]
+    np.testing.assert_allclose(rep.poses.poses, np.stack([j for j, _ in stepped]), atol=1e-4)
+    np.testing.assert_allclose(rep.poses.root, np.stack([r for _, r in stepped]), atol=1e-4)
 
 
 @pytest.mark.slow

@@ -21,13 +21,14 @@ from livedance.run.tempo import TempoTracker
 
 
 class Grounding:
-    """The lowest foot on the floor (``livedance.model.ground``); root height above the floor."""
+    """The lowest foot on the floor, and no foot through it (``livedance.model.ground``): root
+    height above the floor, a leg bent where a foot would go below it."""
 
     def __init__(self, skeleton, fps: float) -> None:
         self.grounder = Grounder(skeleton, fps)
 
     def __call__(self, k: int, feat: np.ndarray, joints: np.ndarray, root):
-        return joints, self.grounder.step(joints, root)
+        return self.grounder.step(joints, root)
 
 
 class Smoothing:

@@ -59,7 +59,7 @@ class _ModelThread:
                 continue
             try:
                 joints, root = self.dancer.run(feats)
-                root = self.grounder.run(joints, root)
+                joints, root = self.grounder.run(joints, root)
             except BaseException as err:  # raised again in the decoding thread
                 self._error = err
                 continue

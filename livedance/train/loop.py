@@ -544,12 +544,16 @@ def evaluate(
 
 def grounded(seqs: list) -> list:
     """Copies of Sequences ``seqs`` whose root height is above their own floor (``Grounder``,
-    as the run paths ground a dance), for ``train.ground_data``."""
+    as the run paths ground a dance, but following a lower foot at once: the data's poses are
+    kept as they are), for ``train.ground_data``."""
     return [
         s
         if s.root is None
         else dataclasses.replace(
-            s, root=np.asarray(Grounder(s.skeleton, s.fps).run(s.poses, s.root), np.float32)
+            s,
+            root=np.asarray(
+                Grounder(s.skeleton, s.fps, drop=None).run(s.poses, s.root)[1], np.float32
+            ),
         )
         for s in seqs
     ]
