@@ -12,7 +12,15 @@ import torch
 from livedance.errors import ConfigError
 from livedance.model.checkpoint import load_checkpoint
 from livedance.model.network import DanceModel, ModelConfig
-from livedance.model.pieces import JOIN_FREE, draw_piece, fade, fit_pieces, join_mask, piece_windows
+from livedance.model.pieces import (
+    JOIN_FREE,
+    draw_piece,
+    fade,
+    fit_pieces,
+    join_mask,
+    piece_genres,
+    piece_windows,
+)
 from livedance.model.poses import pose_channel_names
 from livedance.skeleton import DWM23
 from livedance.train.loop import train_model
@@ -230,6 +238,82 @@ def test_the_compiled_step_draws_and_dances_the_pieces_the_torch_step_does(
     np.testing.assert_allclose(np.stack(out), np.stack(ref), rtol=1e-4, atol=1e-4)
 
 
+def test_piece_genres_say_how_typical_each_piece_is_of_each_genre() -> None:
+    a, b = wavy(60, 0.05, 0), wavy(60, 0.21, 1)  # two "genres", each dancing its own motion
+    known = np.ones((60, P), bool)
+    book = fit_pieces([a, b], [known, known], count=4, length=3, seed=0)
+    table = piece_genres(book, 1, [a, b, b], [known] * 3, [0, 1, 1], 3)
+    assert table.shape == (4, 3) and table.dtype == np.float32
+    p_q = np.exp(table[:, 2])  # genre 2 has no windows: p(piece | 2) is uniform, 1 / Q
+    p_q = 1.0 / (4 * p_q)  # so its column is -log(Q p(piece)): p(piece) from it
+    assert p_q.sum() == pytest.approx(1.0, abs=1e-5)
+    for g in (0, 1):  # each genre's column is a distribution over the pieces times 1 / p(piece)
+        assert (np.exp(table[:, g]) * p_q).sum() == pytest.approx(1.0, abs=1e-5)
+    mine = [int(np.argmax(table[:, g])) for g in (0, 1)]  # each genre's most typical piece ...
+    for g, q in zip((0, 1), mine):  # ... is one of its own dance's windows
+        own = piece_windows([(a, b)[g]], [known], 3).reshape(-1, 4 * P)
+        other = piece_windows([(b, a)[g]], [known], 3).reshape(-1, 4 * P)
+        row = book[q].reshape(-1)
+        assert ((own - row) ** 2).sum(1).min() < ((other - row) ** 2).sum(1).min()
+
+
+def genre_piece_model(weight: float, G: int = 3) -> DanceModel:
+    torch.manual_seed(0)
+    cfg = ModelConfig(arch="lstm-sa", n_features=28, pose_dim=P, hidden=8, lookback=3,
+                      context=4, context_means=True, genre_input=G, pieces=6, piece_length=3,
+                      piece_fade=6.0, piece_members=2, piece_genre=weight)  # fmt: skip
+    model = DanceModel(cfg).eval()
+    rng = np.random.default_rng(2)
+    with torch.no_grad():
+        model.piece_book.copy_(torch.randn(12, 4, P))
+        model.piece_join.copy_(torch.from_numpy(join_mask(pose_channel_names(DWM23))))
+        model.genre_w.copy_(torch.from_numpy(rng.normal(size=model.genre_w.shape) * 3))
+        if weight:
+            model.piece_genre.copy_(torch.from_numpy(rng.normal(size=(6, G)) * 2))
+    return model
+
+
+def test_the_genre_prior_raises_the_pieces_of_the_genre_the_music_estimator_names() -> None:
+    model = genre_piece_model(2.0)
+    genre_p = torch.tensor([[0.2, 0.5, 0.3], [0.6, 0.1, 0.3]])
+    bias = model._genre_bias(genre_p)
+    np.testing.assert_array_equal(bias[0].numpy(), 2.0 * model.piece_genre[:, 1].numpy())
+    np.testing.assert_array_equal(bias[1].numpy(), 2.0 * model.piece_genre[:, 0].numpy())
+    with pytest.raises(ValueError, match="piece_genre needs"):
+        ModelConfig(pieces=4, piece_genre=1.0)  # no genre estimator to name a genre
+    with pytest.raises(ValueError, match="must not be"):
+        ModelConfig(pieces=4, genre_input=2, context=2, piece_genre=-1.0)
+
+
+@pytest.mark.parametrize("temperature", [1.0, 0.5, 0.0])
+def test_the_compiled_step_draws_with_the_genre_prior_as_the_torch_step(temperature) -> None:
+    from livedance.features import FeatureConfig
+    from livedance.model.faststep import FastStep
+    from livedance.model.sampling import ContextState, Draws, context_indices
+
+    feats = np.random.default_rng(1).normal(size=(90, 28)).astype(np.float32)
+    runs = {}
+    for weight in (0.0, 3.0):
+        model = genre_piece_model(weight)
+        with torch.no_grad():  # livelier logits than the initial ones, so that the draws vary
+            model.head.weight.mul_(5.0)
+        fs = FastStep(model)
+        st = fs.init_state()
+        st.seed(5)
+        st.temperature[0] = temperature
+        out = np.stack([fs.step(f, st) for f in feats])
+        draws, s = Draws(5, P), model.init_state(1)
+        ctx = ContextState(context_indices(FeatureConfig().names), 4, 28)
+        ref = []
+        for f in feats:
+            x = torch.from_numpy(np.concatenate([f, ctx.update(f)]).astype(np.float32))
+            y, s = model.step(x, s, temperature=temperature, draws=draws.next())
+            ref.append(y.numpy())
+        np.testing.assert_allclose(out, np.stack(ref), rtol=1e-4, atol=1e-4)
+        runs[weight] = out
+    assert not np.array_equal(runs[0.0], runs[3.0])  # the prior changes which pieces are danced
+
+
 def test_piece_training_learns_the_pieces_and_its_dancer_is_seeded(tmp_path: Path) -> None:
     from livedance.features import FeatureConfig
     from livedance.model.checkpoint import save_checkpoint
@@ -264,6 +348,40 @@ def test_piece_training_learns_the_pieces_and_its_dancer_is_seeded(tmp_path: Pat
     np.testing.assert_allclose(slow, a, rtol=1e-4, atol=1e-4)  # the torch step: the same dance
 
 
+def test_piece_training_stores_the_genre_table_and_the_prior_leaves_training_alone(
+    tmp_path: Path,
+) -> None:
+    import dataclasses
+
+    from livedance.features import FeatureConfig
+    from livedance.model.checkpoint import save_checkpoint
+    from livedance.model.dancer import Dancer
+
+    seqs = [dataclasses.replace(s, genre="RW"[i % 2]) for i, s in enumerate(dwm_sequences(4, 80))]
+    off = dict(velocity_weight=0.0, speed_weight=0.0, free_frames=0, lr=0.01, chunks_per_epoch=8)
+    runs = {}
+    for weight in (0.0, 2.0):
+        mc = ModelConfig(n_features=28, pose_dim=P, hidden=16, lookback=3, pieces=6,
+                         piece_length=4, piece_fade=10.0, context=4, context_means=True,
+                         genre_input=2, piece_genre=weight)  # fmt: skip
+        torch.manual_seed(0)
+        runs[weight] = train_model(seqs[:2], seqs[2:], mc, tiny_train(epochs=3, **off), DWM23,
+                                   progress=False)  # fmt: skip
+    a, b = runs[0.0].model.state_dict(), runs[2.0].model.state_dict()
+    assert set(b) - set(a) == {"piece_genre"}
+    for k in a:  # the prior acts in the live step only: training gives the same weights
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
+    table = b["piece_genre"].numpy()
+    assert table.shape == (6, 2) and np.isfinite(table).all() and np.abs(table).max() > 0
+    res = runs[2.0]
+    path = save_checkpoint(tmp_path / "g.pt", res.model, skeleton=DWM23,
+                           feature_config=FeatureConfig(), norm=res.norm, rig=res.rig)  # fmt: skip
+    d = Dancer(load_checkpoint(path, reader="numpy"))
+    fast, _ = d.generate(seqs[2].features, seed=3)
+    slow, _ = Dancer(load_checkpoint(path), fast=False).generate(seqs[2].features, seed=3)
+    np.testing.assert_allclose(slow, fast, rtol=1e-4, atol=1e-4)
+
+
 @pytest.mark.parametrize(
     ("change", "message"),
     [({"band_weight": 1.0}, "band_weight"), ({"chunk": 4}, "longer than model.piece_length")],
@@ -287,7 +405,7 @@ def test_the_piece_recipe_config_is_valid_for_piece_training() -> None:
     from livedance.train.config import load_config
     from livedance.train.loop import _check_piece_training
 
-    run = load_config(Path(__file__).parents[1] / "configs" / "lstm-sa-pieces.toml")
+    run = load_config(Path(__file__).parents[1] / "configs" / "lstm-sa-sampling.toml")
     mc = run.model_config(28, P)
     assert mc.pieces == 512 and mc.piece_members == 8 and mc.feedback_noise == 0
     _check_piece_training(run.train, mc)  # no pose term on, chunks longer than a piece

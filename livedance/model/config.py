@@ -61,6 +61,10 @@ class ModelConfig:
     piece_fade: float = 0.0  # with pieces, > 0: the join offset fades exponentially with this
     #   time constant in frames, across pieces, and the root's step and turn (velocities) are
     #   not joined; 0: it fades out linearly within each piece, on every channel
+    piece_genre: float = 0.0  # with pieces and genre_input, > 0: at a draw, each piece's logit
+    #   is raised by this times how typical the piece is of the genre the music genre estimator
+    #   names (log p(piece | genre) - log p(piece) on the training windows: the piece_genre
+    #   buffer); in the live step only (step and the compiled step), not in training
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHS:
@@ -87,11 +91,12 @@ class ModelConfig:
             self.pieces < 0
             or self.piece_length < 1
             or self.piece_members < 1
-            or min(self.piece_fade, self.piece_match, self.piece_velocity) < 0
+            or min(self.piece_fade, self.piece_match, self.piece_velocity, self.piece_genre) < 0
             or not (self.piece_temperature > 0)
         ):
             raise ValueError(
-                "pieces, piece_fade and piece_match must not be negative, piece_length must be "
+                "pieces, piece_fade, piece_match, piece_velocity and piece_genre must not be "
+                "negative, piece_length must be "
                 "at least 1, "
                 "and piece_temperature above 0"
             )
@@ -104,6 +109,8 @@ class ModelConfig:
             raise ValueError(
                 "a piece head needs an LSTM arch, without mixtures, feedback_noise or residual"
             )
+        if self.piece_genre and not (self.pieces and self.genre_input):
+            raise ValueError("piece_genre needs a piece head (pieces) and genre_input")
         if self.arch == "cnn" and self.lookback - self.cnn_layers * (self.kernel - 1) < 1:
             raise ValueError(
                 f"lookback {self.lookback} is too short for {self.cnn_layers} convolutions "

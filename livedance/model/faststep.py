@@ -71,6 +71,8 @@ def weight_shapes(cfg: ModelConfig) -> dict[str, tuple[int, ...]]:
         )
         if cfg.piece_fade:
             shapes.update(piece_join=(P,))
+        if cfg.piece_genre:
+            shapes.update(piece_genre=(cfg.pieces, cfg.genre_input))
     if cfg.genres:
         shapes.update({"genre_head.weight": (cfg.genres, H), "genre_head.bias": (cfg.genres,)})
     return shapes
@@ -193,6 +195,10 @@ class FastStep:
         self.members = int(cfg.piece_members)
         self.piece_velocity = float(cfg.piece_velocity)
         self.piece_match = float(cfg.piece_match)
+        self.piece_genre_w = float(cfg.piece_genre)
+        self.piece_genre = (  # (Q, G): how typical each piece is of each genre
+            _f32(w("piece_genre")) if cfg.piece_genre else np.zeros((0, 0), np.float32)
+        )
         if cfg.pieces:
             self.book = _f32(w("piece_book"))  # (Q, length + 1, P)
             self.piece_fade = _f32(w("piece_fade"))  # (length,)
@@ -288,6 +294,8 @@ class FastStep:
             self.piece_velocity,
             self.piece_temperature,
             self.piece_match,
+            self.piece_genre,
+            self.piece_genre_w,
         )
         return out
 

@@ -316,6 +316,8 @@ def run_frames(
     piece_vel_w,
     piece_temp,
     piece_match,
+    pgenre,
+    piece_genre_w,
 ):
     """Steps ``frames`` (T, F) through the network, poses into ``out`` (T, P); state in place.
 
@@ -386,6 +388,14 @@ def run_frames(
             rng[1] += np.uint64(1)
             u = 0.5 * (1.0 + math.erf(zs[0] / np.sqrt(2.0)))
             tp = np.float64(temp[0]) * piece_temp
+            if piece_genre_w > 0.0 and pst[1] == 0:  # the genre prior, as DanceModel.step
+                named = 0  # the genre the music estimator names
+                for g in range(1, G):
+                    if gp[g] > gp[named]:
+                        named = g
+                wg = np.float32(piece_genre_w)
+                for i in range(Q):
+                    yr[i] += pgenre[i, named] * wg
             _play(yr, Q, members, book, pfade, pjoin, pst, poff, pvel, piece_vel_w, tp,
                   piece_match, u, prev)  # fmt: skip
         elif residual:

@@ -214,6 +214,8 @@ class DanceModel(nn.Module):
                 self.register_buffer("piece_fade", torch.from_numpy(fading))
                 if cfg.piece_fade:  # the channels joined on (set by training: not velocities)
                     self.register_buffer("piece_join", torch.ones(cfg.pose_dim))
+                if cfg.piece_genre:  # how typical each piece is of each genre (set by training)
+                    self.register_buffer("piece_genre", torch.zeros(cfg.pieces, cfg.genre_input))
         elif cfg.arch == "sa":
             self.embed = nn.Linear(n_in, H)
             self.pos = nn.Parameter(torch.randn(cfg.lookback, H) * 0.02)
@@ -267,9 +269,7 @@ class DanceModel(nn.Module):
         """
         cfg = self.config
         if cfg.genre_input:
-            ctx = music[:, cfg.n_features :]  # (B, C)
-            z = ((ctx - self.genre_mean) / self.genre_std) @ self.genre_w + self.genre_b
-            genre_p = torch.softmax(z, dim=1)  # (B, G)
+            genre_p = self._genre_p(music)  # (B, G)
             music = torch.cat([music, genre_p], dim=1)  # (B, F+C+G)
         x = torch.cat([music, prev], dim=1)  # (B, F+C+G+P)
         new: State = {}
@@ -321,6 +321,12 @@ class DanceModel(nn.Module):
         new["prev"] = y
         return y, new
 
+    def _genre_p(self, music: Tensor) -> Tensor:
+        """The fixed genre estimator's probabilities (B, G) from music (B, F + C)."""
+        ctx = music[:, self.config.n_features :]  # (B, C)
+        z = ((ctx - self.genre_mean) / self.genre_std) @ self.genre_w + self.genre_b
+        return torch.softmax(z, dim=1)
+
     # ---- piece head ---------------------------------------------------------------------
 
     def _play(
@@ -368,6 +374,12 @@ class DanceModel(nn.Module):
         new["piece_vel"] = frame - prev
         new["prev"] = frame
         return frame
+
+    def _genre_bias(self, genre_p: Tensor) -> Tensor:
+        """(B, Q) float32: ``piece_genre`` times the column of the ``piece_genre`` table of the
+        genre the estimator names (its likeliest, the first of equals), as the compiled step."""
+        table = self.piece_genre[:, genre_p.argmax(1)].T  # (B, Q)
+        return table * torch.tensor(self.config.piece_genre, dtype=table.dtype)
 
     def _joined(self, x: Tensor) -> Tensor:
         """``x`` (..., P) on the channels a join offsets only (``piece_join``; with a linear fade
@@ -574,6 +586,8 @@ class DanceModel(nn.Module):
         y, state = self._step(music, prev, state)
         if self.config.pieces:
             u = draws[0] if draws is not None else None
+            if self.config.piece_genre:  # the genre prior (live only): pieces of the music's genre
+                y = y + self._genre_bias(self._genre_p(music))
             y = self._play(y, prev, old, state, temperature, u)
         if self.config.feedback_noise and temperature > 0:
             z = torch.from_numpy(draws[1].astype(np.float32)) if draws is not None else None

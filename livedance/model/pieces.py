@@ -143,4 +143,47 @@ def fade(length: int, tau: float = 0.0) -> np.ndarray:
     return (1.0 - k / length).astype(np.float32)
 
 
-__all__ = ["JOIN_FREE", "draw_piece", "fade", "fit_pieces", "join_mask", "piece_windows"]
+def piece_genres(
+    book: np.ndarray,
+    members: int,
+    poses: list[np.ndarray],
+    masks: list[np.ndarray],
+    genres: list[int],
+    n_genres: int,
+    alpha: float = 1.0,
+    block: int = 4096,
+) -> np.ndarray:
+    """How typical each piece is of each genre, (Q, G) float32: log p(piece | genre) - log
+    p(piece) over every fully known window of the sequences (``poses`` with genre index
+    ``genres``), a window's piece being the cluster of its nearest codebook row (as
+    ``DanceModel.piece_labels`` names it), with ``alpha`` added to every count. The genre prior
+    of ``ModelConfig.piece_genre`` adds the column of the genre the music estimator names."""
+    Q, length = len(book) // members, book.shape[1] - 1
+    rows = book.reshape(len(book), -1).astype(np.float32)
+    rr = (rows * rows).sum(1)
+    counts = np.zeros((Q, n_genres), np.float64)
+    for p, m, g in zip(poses, masks, genres):
+        if len(p) <= length or not np.asarray(m, bool).all(axis=1).any():
+            continue
+        try:
+            X = piece_windows([p], [m], length)
+        except ValueError:  # no fully known window in this sequence
+            continue
+        X = X.reshape(len(X), -1)
+        for i in range(0, len(X), block):
+            q = (rr[None] - 2.0 * (X[i : i + block] @ rows.T)).argmin(1) // members
+            np.add.at(counts[:, g], q, 1.0)
+    p_qg = (counts + alpha) / (counts.sum(0) + alpha * Q)
+    p_q = (counts.sum(1) + alpha) / (counts.sum() + alpha * Q)
+    return (np.log(p_qg) - np.log(p_q)[:, None]).astype(np.float32)
+
+
+__all__ = [
+    "JOIN_FREE",
+    "draw_piece",
+    "fade",
+    "fit_pieces",
+    "join_mask",
+    "piece_genres",
+    "piece_windows",
+]

@@ -53,7 +53,7 @@ from livedance.model.network import (
     masked_mse,
     speed_error,
 )
-from livedance.model.pieces import fit_pieces, join_mask
+from livedance.model.pieces import fit_pieces, join_mask, piece_genres
 from livedance.model.poses import encode_poses, pose_channel_names
 from livedance.model.rig import Rig, rig_for_training
 from livedance.model.sampling import context_indices, fit_genre_estimator, music_context
@@ -638,6 +638,17 @@ def train_model(
             if model_config.piece_fade:
                 join = join_mask(pose_channel_names(skeleton))
                 model.piece_join.copy_(torch.from_numpy(join))
+        if model_config.piece_genre:  # how typical each piece is of each genre (the prior)
+            table = piece_genres(
+                book,
+                model_config.piece_members,
+                [d.poses.numpy() for d in tr],
+                [d.mask.numpy() for d in tr],
+                [names.index(d.genre) for d in tr],
+                len(names),
+            )
+            with torch.no_grad():
+                model.piece_genre.copy_(torch.from_numpy(table))
     model.train()
     bone_loss = BoneLoss(skeleton, norm)
     rhythm_loss = RhythmLoss(skeleton, norm, cfg.rhythm_lag)
