@@ -320,7 +320,8 @@ def test_shipped_model_dances() -> None:
         dancer = load_dancer()
         assert dancer.skeleton.name == "dwm23" and dancer.arch == "lstm-sa"
         assert dancer.feature_config == FeatureConfig()
-        assert DEFAULT_MODEL.stat().st_size < 8 * 2**20
+        # the weights (3.9 MB) and the codebook: 512 pieces x 8 real windows of 11 frames (13 MB)
+        assert DEFAULT_MODEL.stat().st_size < 20 * 2**20
         feats = np.random.default_rng(0).normal(size=(100, FC.dim)).astype(np.float32)
         joints, root = dancer.generate(feats)
         assert np.isfinite(joints).all() and np.isfinite(root).all()
