@@ -133,7 +133,8 @@ def test_hold_leg_raises_the_foot_keeps_the_hip_and_the_bones(lift):
     for a, b, a2, b2 in ((hip, knee, hip, knee2), (knee, foot[0], knee2, foot2[0])):
         assert np.linalg.norm(b2 - a2) == pytest.approx(np.linalg.norm(b - a), abs=1e-5)
     assert knee2[2] >= knee[2] - 1e-6  # the knee bends further forward, the way it bent
-    assert (knee2[0], knee2[1]) != (0.0, 0.0) and np.isfinite(knee2).all()
+    assert knee2[0] == pytest.approx(hip[0], abs=1e-6) and np.isfinite(knee2).all()  # in the
+    # leg's own plane (this leg lies in x = -0.1)
 
 
 def test_hold_leg_out_of_reach_stops_at_the_legs_length():

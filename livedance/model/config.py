@@ -96,9 +96,7 @@ class ModelConfig:
         ):
             raise ValueError(
                 "pieces, piece_fade, piece_match, piece_velocity and piece_genre must not be "
-                "negative, piece_length must be "
-                "at least 1, "
-                "and piece_temperature above 0"
+                "negative, piece_length must be at least 1, and piece_temperature above 0"
             )
         if self.pieces and (
             self.arch not in ("lstm-sa", "lstm", "am")

@@ -163,11 +163,9 @@ def piece_genres(
     rr = (rows * rows).sum(1)
     counts = np.zeros((Q, n_genres), np.float64)
     for p, m, g in zip(poses, masks, genres):
-        if len(p) <= length or not np.asarray(m, bool).all(axis=1).any():
-            continue
         try:
             X = piece_windows([p], [m], length)
-        except ValueError:  # no fully known window in this sequence
+        except ValueError:  # too short, or no fully known window in this sequence
             continue
         X = X.reshape(len(X), -1)
         for i in range(0, len(X), block):

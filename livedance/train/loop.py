@@ -625,9 +625,10 @@ def train_model(
                 getattr(model, buf).copy_(torch.from_numpy(value))
     if model_config.pieces:  # the codebook of motion pieces, from the train songs only
         _check_piece_training(cfg, model_config)
+        poses, masks = [d.poses.numpy() for d in tr], [d.mask.numpy() for d in tr]
         book = fit_pieces(
-            [d.poses.numpy() for d in tr],
-            [d.mask.numpy() for d in tr],
+            poses,
+            masks,
             model_config.pieces,
             model_config.piece_length,
             seed=cfg.seed,
@@ -638,16 +639,10 @@ def train_model(
             if model_config.piece_fade:
                 join = join_mask(pose_channel_names(skeleton))
                 model.piece_join.copy_(torch.from_numpy(join))
-        if model_config.piece_genre:  # how typical each piece is of each genre (the prior)
-            table = piece_genres(
-                book,
-                model_config.piece_members,
-                [d.poses.numpy() for d in tr],
-                [d.mask.numpy() for d in tr],
-                [names.index(d.genre) for d in tr],
-                len(names),
-            )
-            with torch.no_grad():
+            if model_config.piece_genre:  # how typical each piece is of each genre (the prior)
+                genres = [names.index(d.genre) for d in tr]
+                table = piece_genres(book, model_config.piece_members, poses, masks, genres,
+                                     len(names))  # fmt: skip
                 model.piece_genre.copy_(torch.from_numpy(table))
     model.train()
     bone_loss = BoneLoss(skeleton, norm)
