@@ -16,8 +16,12 @@ from livedance.run.gate import DEFAULT_GATE_DB as GATE_DB
 from livedance.run.hooks import PoseChain
 
 FPS = 25.0
-# the shipped default, the sampling LSTM-SA, at its default temperature and seed
+# the shipped default, the sampling LSTM-SA, at its default temperature
 MODEL = DEFAULT_MODEL
+# the seeds its dance is judged over where a check reads the speed of a second or two: a sampled
+# dance varies from second to second as a real one does (one second of the real dances in four
+# is below 0.7x of the 8 s before it), so one seed's second would pass or fail by its draws
+SEEDS = (0, 1, 2, 3, 4)
 
 
 def test_the_cli_default_is_the_gates():
@@ -53,7 +57,10 @@ def _speeds(world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return step.mean(axis=1) * FPS, step
 
 
-def _check_rest_and_return(world, silence_at: float, music_at: float) -> None:
+def _check_rest_and_return(world, silence_at: float, music_at: float) -> float:
+    """Checks one stream's rest in the silence and its ease in and out; returns its mean joint
+    speed in the second from 1 s after the music's return over its speed while dancing before
+    (the callers check that it dances again, over seeds)."""
     mean, step = _speeds(world)
     t = np.arange(1, len(world)) / FPS
     dancing = mean[(t > 2.0) & (t < silence_at)].mean()
@@ -61,39 +68,64 @@ def _check_rest_and_return(world, silence_at: float, music_at: float) -> None:
     # within 2 s of silence the mean joint speed is below 0.1 m/s, and stays there
     rest = (t >= silence_at + 2.0) & (t < music_at)
     assert rest.any() and mean[rest].max() < 0.1, mean[rest].max()
-    # within 1 s of music it dances at its dancing speed again
     back = (t >= music_at + 1.0) & (t < music_at + 2.0)
-    assert mean[back].mean() > 0.7 * dancing, (mean[back].mean(), dancing)
     # no jump: while the gate eases, no joint moves further in a frame than while dancing
     closing = (t > silence_at) & (t < silence_at + CLOSE_HOLD_S + CLOSE_EASE_S + 0.2)
     opening = (t > music_at) & (t < music_at + OPEN_EASE_S + 0.2)
     dance_steps = step[(t > 2.0) & (t < silence_at)]
     assert step[closing | opening].max() <= 1.25 * dance_steps.max()
+    return float(mean[back].mean() / dancing)
+
+
+def _dances_again(returns: list[float]) -> None:
+    """Within 1 s of the music's return it dances at its dancing speed again: on average over
+    the seeds, at least 0.7x of it."""
+    assert np.mean(returns) > 0.7, returns
+
+
+def _sessions(feats: np.ndarray, gate_db: float | None):
+    """The shipped model through the session's frame hooks on ``feats``, once per seed in
+    ``SEEDS``: yields (world joints (T, J, 3), the chain)."""
+    from livedance.model.dancer import load_dancer
+    from livedance.run.hooks import build_hooks
+    from livedance.run.session import SessionOptions
+
+    dancer = load_dancer(MODEL)
+    for seed in SEEDS:
+        dancer.reset(seed)
+        chain = PoseChain(dancer, build_hooks(SessionOptions(gate_db=gate_db), dancer, []))
+        world = []
+        for k, f in enumerate(feats):
+            joints, root, _ = chain(k, f)
+            world.append(joints + root)
+        yield np.array(world), chain
+
+
+def _features(audio: np.ndarray, rate: int, block: int | None = None) -> np.ndarray:
+    """The shipped model's features of ``audio``, pushed whole or in blocks of ``block``."""
+    from livedance.features import FeatureExtractor
+    from livedance.model.checkpoint import load_checkpoint
+
+    ex = FeatureExtractor(load_checkpoint(MODEL, reader="numpy").feature_config, input_rate=rate)
+    if block is None:
+        return ex.push(audio)
+    return np.concatenate([ex.push(audio[i : i + block]) for i in range(0, len(audio), block)])
 
 
 def test_rest_in_silence_with_the_shipped_model(song):
     """Real music, 4 s of silence, real music again: the frame hooks as the session runs them."""
     from livedance.audio.decode import load_audio
-    from livedance.features import FeatureExtractor
-    from livedance.model.dancer import load_dancer
-    from livedance.run.hooks import build_hooks
-    from livedance.run.session import SessionOptions
 
     a, rate = load_audio(song, start=40, duration=8)
     b, _ = load_audio(song, start=48, duration=5)
     audio = np.concatenate([a, np.zeros((4 * rate, a.shape[1]), np.float32), b])
-    dancer = load_dancer(MODEL)
-    chain = PoseChain(dancer, build_hooks(SessionOptions(gate_db=GATE_DB), dancer, []))
-    ex = FeatureExtractor(dancer.feature_config, input_rate=rate)
-    feats = np.concatenate([ex.push(audio[i : i + 4096]) for i in range(0, len(audio), 4096)])
-    world = []
-    for k, f in enumerate(feats):
-        joints, root, _ = chain(k, f)
-        world.append(joints + root)
-    _check_rest_and_return(np.array(world), silence_at=8.0, music_at=12.0)
-    # at rest the model pauses: from the gate's full rest (closed 0.5 s after the silence began,
-    # then 1 s of easing) until the music returns, about 2.5 s of the 4
-    assert 2.2 * FPS <= chain.idle_frames <= 2.6 * FPS, chain.idle_frames
+    returns = []
+    for world, chain in _sessions(_features(audio, rate, 4096), GATE_DB):
+        returns.append(_check_rest_and_return(world, silence_at=8.0, music_at=12.0))
+        # at rest the model pauses: from the gate's full rest (closed 0.5 s after the silence
+        # began, then 1 s of easing) until the music returns, about 2.5 s of the 4
+        assert 2.2 * FPS <= chain.idle_frames <= 2.6 * FPS, chain.idle_frames
+    _dances_again(returns)
 
 
 def test_the_model_at_rest_keeps_its_state_in_the_music():
@@ -123,23 +155,15 @@ def test_the_model_at_rest_keeps_its_state_in_the_music():
 
 def test_gate_off_keeps_dancing_in_silence(song):
     from livedance.audio.decode import load_audio
-    from livedance.features import FeatureExtractor
-    from livedance.model.dancer import load_dancer
-    from livedance.run.hooks import build_hooks
-    from livedance.run.session import SessionOptions
 
     a, rate = load_audio(song, start=40, duration=3)
     audio = np.concatenate([a, np.zeros((4 * rate, a.shape[1]), np.float32)])
-    dancer = load_dancer(MODEL)
-    chain = PoseChain(dancer, build_hooks(SessionOptions(gate_db=None), dancer, []))
-    feats = FeatureExtractor(dancer.feature_config, input_rate=rate).push(audio)
-    world = []
-    for k, f in enumerate(feats):
-        joints, root, _ = chain(k, f)
-        world.append(joints + root)
-    assert chain.idle_frames == 0
-    mean, _ = _speeds(np.array(world))
-    assert mean[-25:].mean() > 0.2  # without the gate the model dances on in silence
+    last = []
+    for world, chain in _sessions(_features(audio, rate), None):
+        assert chain.idle_frames == 0
+        mean, _ = _speeds(world)
+        last.append(float(mean[-25:].mean()))
+    assert np.mean(last) > 0.2, last  # without the gate the model dances on in silence
 
 
 @pytest.mark.slow
@@ -151,17 +175,21 @@ def test_play_rests_in_silence_through_the_session(tmp_path, song):
     b, _ = load_audio(song, start=45, duration=3)
     wav = write_wav(tmp_path / "pause.wav", np.concatenate(
         [a, np.zeros((int(3.5 * rate), a.shape[1]), np.float32), b]), rate)  # fmt: skip
-    rx = UdpCollector()
-    try:
-        r = run_cli("play", str(wav), "--silent", "--headless", "--quiet", "--model", str(MODEL),
-                    "--osc", f"127.0.0.1:{rx.port}", timeout=60)  # fmt: skip
-    finally:
-        rx.close()
-    assert r.returncode == 0, r.stderr
-    poses = np.array([m[2] for m in rx.messages("/livedance/pose")], np.float32)
-    roots = np.array([m[2] for m in rx.messages("/livedance/root")], np.float32)
-    assert len(poses) == len(roots) >= int(11.5 * FPS) - 2
-    world = poses.reshape(len(poses), -1, 3) + roots[:, None, :]
-    _check_rest_and_return(world, silence_at=5.0, music_at=8.5)
-    levels = [m[2][0] for m in rx.messages("/livedance/audio")]
-    assert min(levels[int(6 * FPS) : int(8 * FPS)]) < -100 < max(levels[: int(5 * FPS)])
+    returns = []
+    for seed in SEEDS[:3]:
+        rx = UdpCollector()
+        try:
+            r = run_cli("play", str(wav), "--silent", "--headless", "--quiet", "--model",
+                        str(MODEL), "--seed", str(seed), "--osc", f"127.0.0.1:{rx.port}",
+                        timeout=60)  # fmt: skip
+        finally:
+            rx.close()
+        assert r.returncode == 0, r.stderr
+        poses = np.array([m[2] for m in rx.messages("/livedance/pose")], np.float32)
+        roots = np.array([m[2] for m in rx.messages("/livedance/root")], np.float32)
+        assert len(poses) == len(roots) >= int(11.5 * FPS) - 2
+        world = poses.reshape(len(poses), -1, 3) + roots[:, None, :]
+        returns.append(_check_rest_and_return(world, silence_at=5.0, music_at=8.5))
+        levels = [m[2][0] for m in rx.messages("/livedance/audio")]
+        assert min(levels[int(6 * FPS) : int(8 * FPS)]) < -100 < max(levels[: int(5 * FPS)])
+    _dances_again(returns)

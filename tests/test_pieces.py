@@ -18,7 +18,11 @@ from livedance.model.pieces import (
     fade,
     fit_pieces,
     join_mask,
+    pace_reference,
+    pace_speed,
+    pace_weights,
     piece_genres,
+    piece_speeds,
     piece_windows,
 )
 from livedance.model.poses import pose_channel_names
@@ -257,11 +261,17 @@ def test_piece_genres_say_how_typical_each_piece_is_of_each_genre() -> None:
         assert ((own - row) ** 2).sum(1).min() < ((other - row) ** 2).sum(1).min()
 
 
-def genre_piece_model(weight: float, G: int = 3) -> DanceModel:
+def genre_piece_model(
+    weight: float, G: int = 3, song: float = 0.0, S: int = 4, pace: float = 0.0
+) -> DanceModel:
+    """A small piece model with the genre prior at ``weight``, the song prior at ``song`` (``S``
+    songs) and the pace prior at ``pace``, its tables and songs drawn at random."""
     torch.manual_seed(0)
     cfg = ModelConfig(arch="lstm-sa", n_features=28, pose_dim=P, hidden=8, lookback=3,
                       context=4, context_means=True, genre_input=G, pieces=6, piece_length=3,
-                      piece_fade=6.0, piece_members=2, piece_genre=weight)  # fmt: skip
+                      piece_fade=6.0, piece_members=2, piece_genre=weight, piece_song=song,
+                      piece_songs=S if song else 0, piece_pace=pace, piece_pace_tau=5.0,
+                      piece_pace_band=0.1)  # fmt: skip
     model = DanceModel(cfg).eval()
     rng = np.random.default_rng(2)
     with torch.no_grad():
@@ -270,6 +280,16 @@ def genre_piece_model(weight: float, G: int = 3) -> DanceModel:
         model.genre_w.copy_(torch.from_numpy(rng.normal(size=model.genre_w.shape) * 3))
         if weight:
             model.piece_genre.copy_(torch.from_numpy(rng.normal(size=(6, G)) * 2))
+        if song:
+            model.piece_song.copy_(torch.from_numpy(rng.normal(size=(6, S)) * 2))
+            model.song_context.copy_(torch.from_numpy(rng.normal(size=(S, cfg.context_dim))))
+        if pace:
+            names = pose_channel_names(DWM23)
+            weights = pace_weights(names, rng.normal(size=P) * 0.3, rng.uniform(0.05, 0.2, P))
+            model.pace_weights.copy_(torch.from_numpy(weights))
+            model.piece_speed.copy_(torch.from_numpy(piece_speeds(model.piece_book.numpy(), 2,
+                                                                  weights)))  # fmt: skip
+            model.pace_ref.fill_(0.3)
     return model
 
 
@@ -285,18 +305,147 @@ def test_the_genre_prior_raises_the_pieces_of_the_genre_the_music_estimator_name
         ModelConfig(pieces=4, genre_input=2, context=2, piece_genre=-1.0)
 
 
+def test_the_song_prior_raises_the_pieces_of_the_training_song_that_sounds_nearest() -> None:
+    model = genre_piece_model(0.0, song=1.5)
+    F, songs = 28, model.song_context
+    music = torch.zeros(3, F + model.config.context_dim)
+    for row, k in enumerate((2, 0, 3)):  # a context a little off song k's, as the estimator sees it
+        z = songs[k] + 0.1 * torch.randn(songs.shape[1])
+        music[row, F:] = z * model.genre_std + model.genre_mean
+    assert model.nearest_song(music).tolist() == [2, 0, 3]
+    bias = model._song_bias(music)
+    for row, k in enumerate((2, 0, 3)):
+        np.testing.assert_array_equal(bias[row].numpy(), 1.5 * model.piece_song[:, k].numpy())
+    with pytest.raises(ValueError, match="piece_song needs"):
+        ModelConfig(pieces=4, piece_song=1.0)  # no estimator's normalisation to compare songs in
+    with pytest.raises(ValueError, match="must not be"):
+        ModelConfig(pieces=4, genre_input=2, context=2, piece_song=-1.0)
+    with pytest.raises(ValueError, match="piece_songs"):  # how many songs: training says
+        DanceModel(ModelConfig(pieces=4, genre_input=2, context=2, piece_song=1.0))
+
+
+def test_song_contexts_are_each_songs_mean_context_after_the_warm_up() -> None:
+    from livedance.model.sampling import CONTEXT_WARMUP, song_contexts
+
+    rng = np.random.default_rng(0)
+    long, short = rng.normal(size=(CONTEXT_WARMUP + 40, 5)), rng.normal(size=(30, 5))
+    mean, std = rng.normal(size=5).astype(np.float32), rng.uniform(1, 2, 5).astype(np.float32)
+    got = song_contexts([long, short], mean, std)
+    assert got.shape == (2, 5) and got.dtype == np.float32
+    want = ((long[CONTEXT_WARMUP:] - mean) / std).mean(0)
+    np.testing.assert_allclose(got[0], want, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(got[1], (short[-1] - mean) / std, rtol=1e-5, atol=1e-6)
+
+
+def test_the_pace_reads_the_bodys_motion_in_the_world() -> None:
+    names = pose_channel_names(DWM23)
+    rng = np.random.default_rng(0)
+    mean, std = rng.normal(size=P) * 0.3, rng.uniform(0.05, 0.2, P)
+    w = pace_weights(names, mean, std)
+    J, i = 23, {c: k for k, c in enumerate(names)}
+    still = np.zeros(P, np.float32)
+    for c in ("root_dx", "root_dz", "root_dyaw"):  # the normalised value of no step and no turn
+        still[i[c]] = -mean[i[c]] / std[i[c]]
+    assert pace_speed(np.zeros(P), still, w) == pytest.approx(0.0, abs=1e-6)
+    moved = np.zeros(P, np.float32)  # the head 3 cm up: only that joint moves
+    moved[i["head_a.y"]] = 0.03 / std[i["head_a.y"]]
+    assert pace_speed(moved, still, w) == pytest.approx(0.03, rel=1e-4)
+    step = still.copy()  # a 2 cm step: every joint moves 2 cm
+    step[i["root_dx"]] += 0.02 / std[i["root_dx"]]
+    assert pace_speed(np.zeros(P), step, w) == pytest.approx(0.02 * math.sqrt(J), rel=1e-4)
+    turn = still.copy()  # a turn of 0.1 rad: each joint moves by its radius about the root
+    turn[i["root_dyaw"]] += 0.1 / std[i["root_dyaw"]]
+    flat = [k for k, c in enumerate(names) if c[-2:] in (".x", ".z") and not c.startswith("root")]
+    radius = math.sqrt((mean[flat] ** 2).sum() / J)  # the mean pose's, about the root
+    assert pace_speed(np.zeros(P), turn, w) == pytest.approx(0.1 * radius * math.sqrt(J), rel=1e-4)
+
+
+def test_the_pace_follows_the_real_dances_joint_speed(dwm_dir) -> None:
+    from livedance.data import load_dataset
+    from livedance.eval.metrics import joint_speed
+    from livedance.model.poses import encode_poses
+    from livedance.train.loop import compute_norm
+
+    seqs = load_dataset(str(dwm_dir), progress=False)[:6]
+    norm = compute_norm(seqs, DWM23)
+    w = pace_weights(pose_channel_names(DWM23), norm.pose_mean, norm.pose_std)
+    paces, speeds = [], []
+    for s in seqs:  # 10-s windows: the pace against the world joints' mean speed
+        p, _ = encode_poses(s.poses, s.mask, s.root, DWM23)
+        p = ((p - norm.pose_mean) / norm.pose_std).astype(np.float32)
+        pace = pace_speed(np.diff(p, axis=0), p[1:], w)
+        world = s.poses + (s.root[:, None] if s.root is not None else 0.0)
+        speed = joint_speed(world, 25.0)[1:]
+        for k in range(0, len(pace) - 250, 250):
+            paces.append(pace[k : k + 250].mean())
+            speeds.append(speed[k : k + 250].mean())
+    assert len(paces) > 30
+    assert np.corrcoef(paces, speeds)[0, 1] > 0.9
+
+
+def test_piece_speeds_and_the_pace_reference() -> None:
+    names = pose_channel_names(DWM23)
+    w = pace_weights(names, np.zeros(P), np.ones(P))
+    slow, fast = wavy(40, 0.02, 0), wavy(40, 0.2, 1)
+    for a in (slow, fast):
+        a[:, [names.index(c) for c in JOIN_FREE]] = 0.0  # no step and no turn: the body only
+    known = np.ones((40, P), bool)
+    book = np.stack([slow[:5], slow[10:15], fast[:5], fast[10:15]])  # 2 pieces of 2 members
+    speeds = piece_speeds(book, 2, w)
+    assert speeds.shape == (2,) and speeds.sum() == pytest.approx(0.0, abs=1e-6)
+    assert speeds[1] > speeds[0] + 1.0  # the fast wave's piece is much the faster
+    both = known.copy()
+    both[20] = False  # a frame not fully known: neither change next to it is counted
+    ref = pace_reference([slow], [both], w)
+    pace = pace_speed(np.diff(slow, axis=0), slow[1:], w)
+    keep = np.ones(39, bool)
+    keep[[19, 20]] = False
+    assert ref == pytest.approx(float(pace[keep].mean()), rel=1e-5)
+    with pytest.raises(ValueError, match="two fully known frames"):
+        pace_reference([slow[:1]], [known[:1]], w)
+
+
+def test_the_pace_prior_lowers_fast_pieces_after_a_fast_run_and_slow_after_a_slow_one() -> None:
+    model = genre_piece_model(0.0, pace=4.0)  # band 0.1, the data's pace 0.3
+    speed = model.piece_speed
+    pace = torch.tensor([0.3, 0.3 * math.exp(0.05), 0.3 * math.exp(0.6), 0.3 * math.exp(-0.6)])
+    bias = model._pace_bias(pace)
+    assert torch.equal(bias[0], torch.zeros(6)) and torch.equal(bias[1], torch.zeros(6))
+    torch.testing.assert_close(bias[2], -4.0 * 0.5 * speed)  # fast: the faster pieces lowered
+    torch.testing.assert_close(bias[3], 4.0 * 0.5 * speed)  # slow: the faster pieces raised
+    a = math.exp(-1.0 / 5.0)  # the average pace, over 5 frames
+    change, frame = torch.randn(2, P), torch.randn(2, P)
+    got = model._pace(torch.tensor([0.3, 0.3]), change, frame)
+    want = a * 0.3 + (1 - a) * pace_speed(change.numpy(), frame.numpy(), model.pace_weights.numpy())
+    np.testing.assert_allclose(got.numpy(), want, rtol=1e-5)
+    st = model.init_state(2)
+    assert st["pace"].tolist() == pytest.approx([0.3, 0.3])  # a fresh stream: all the dances'
+    with pytest.raises(ValueError, match="piece_pace needs"):
+        ModelConfig(piece_pace=1.0)
+    with pytest.raises(ValueError, match="must not be"):
+        ModelConfig(pieces=4, piece_pace=1.0, piece_pace_band=-0.1)
+    with pytest.raises(ValueError, match="at least 1"):
+        ModelConfig(pieces=4, piece_pace=1.0, piece_pace_tau=0.5)
+
+
 @pytest.mark.parametrize("temperature", [1.0, 0.5, 0.0])
-def test_the_compiled_step_draws_with_the_genre_prior_as_the_torch_step(temperature) -> None:
+def test_the_compiled_step_draws_with_the_priors_as_the_torch_step(temperature) -> None:
     from livedance.features import FeatureConfig
     from livedance.model.faststep import FastStep
     from livedance.model.sampling import ContextState, Draws, context_indices
 
     feats = np.random.default_rng(1).normal(size=(90, 28)).astype(np.float32)
+    ctx = ContextState(context_indices(FeatureConfig().names), 4, 28)
+    music = torch.from_numpy(np.stack([np.concatenate([f, ctx.update(f)]) for f in feats]))
     runs = {}
-    for weight in (0.0, 3.0):
-        model = genre_piece_model(weight)
+    for weight, song, pace in ((0, 0, 0), (3, 0, 0), (0, 3, 0), (3, 2, 0), (0, 0, 5), (3, 2, 20)):
+        model = genre_piece_model(weight, song=song, pace=pace)
         with torch.no_grad():  # livelier logits than the initial ones, so that the draws vary
             model.head.weight.mul_(5.0)
+            if song:  # songs that sound as the stream does at four moments: it nears each
+                z = (music[[15, 40, 65, 85], 28:] - model.genre_mean) / model.genre_std
+                model.song_context.copy_(z)
+                assert len(set(model.nearest_song(music).tolist())) == 4
         fs = FastStep(model)
         st = fs.init_state()
         st.seed(5)
@@ -310,8 +459,14 @@ def test_the_compiled_step_draws_with_the_genre_prior_as_the_torch_step(temperat
             y, s = model.step(x, s, temperature=temperature, draws=draws.next())
             ref.append(y.numpy())
         np.testing.assert_allclose(out, np.stack(ref), rtol=1e-4, atol=1e-4)
-        runs[weight] = out
-    assert not np.array_equal(runs[0.0], runs[3.0])  # the prior changes which pieces are danced
+        if pace:  # the average pace, frame after frame, as the torch step keeps it
+            assert float(st.pace[0]) == pytest.approx(float(s["pace"][0]), rel=1e-4)
+        runs[weight, song, pace] = out
+    for priors in ((3, 0, 0), (0, 3, 0), (3, 2, 0), (0, 0, 5)):  # each prior changes the pieces
+        assert not np.array_equal(runs[0, 0, 0], runs[priors])
+    assert not np.array_equal(runs[3, 0, 0], runs[3, 2, 0])
+    if temperature:  # the three together (the likeliest piece can stay the genre's and song's)
+        assert not np.array_equal(runs[3, 2, 0], runs[3, 2, 20])
 
 
 def test_piece_training_learns_the_pieces_and_its_dancer_is_seeded(tmp_path: Path) -> None:
@@ -348,7 +503,7 @@ def test_piece_training_learns_the_pieces_and_its_dancer_is_seeded(tmp_path: Pat
     np.testing.assert_allclose(slow, a, rtol=1e-4, atol=1e-4)  # the torch step: the same dance
 
 
-def test_piece_training_stores_the_genre_table_and_the_prior_leaves_training_alone(
+def test_piece_training_stores_the_prior_tables_and_the_priors_leave_training_alone(
     tmp_path: Path,
 ) -> None:
     import dataclasses
@@ -356,24 +511,44 @@ def test_piece_training_stores_the_genre_table_and_the_prior_leaves_training_alo
     from livedance.features import FeatureConfig
     from livedance.model.checkpoint import save_checkpoint
     from livedance.model.dancer import Dancer
+    from livedance.model.sampling import song_contexts
+    from livedance.train.loop import prepare
 
-    seqs = [dataclasses.replace(s, genre="RW"[i % 2]) for i, s in enumerate(dwm_sequences(4, 80))]
+    seqs = [dataclasses.replace(s, genre="RW"[i % 2]) for i, s in enumerate(dwm_sequences(5, 80))]
     off = dict(velocity_weight=0.0, speed_weight=0.0, free_frames=0, lr=0.01, chunks_per_epoch=8)
     runs = {}
-    for weight in (0.0, 2.0):
+    for weight, song in ((0.0, 0.0), (2.0, 1.5)):
         mc = ModelConfig(n_features=28, pose_dim=P, hidden=16, lookback=3, pieces=6,
                          piece_length=4, piece_fade=10.0, context=4, context_means=True,
-                         genre_input=2, piece_genre=weight)  # fmt: skip
+                         genre_input=2, piece_genre=weight, piece_song=song,
+                         piece_pace=song)  # fmt: skip
         torch.manual_seed(0)
-        runs[weight] = train_model(seqs[:2], seqs[2:], mc, tiny_train(epochs=3, **off), DWM23,
-                                   progress=False)  # fmt: skip
-    a, b = runs[0.0].model.state_dict(), runs[2.0].model.state_dict()
-    assert set(b) - set(a) == {"piece_genre"}
-    for k in a:  # the prior acts in the live step only: training gives the same weights
+        runs[song] = train_model(seqs[:3], seqs[3:], mc, tiny_train(epochs=3, **off), DWM23,
+                                 progress=False)  # fmt: skip
+    a, b = runs[0.0].model.state_dict(), runs[1.5].model.state_dict()
+    assert set(b) - set(a) == {"piece_genre", "piece_song", "song_context", "piece_speed",
+                               "pace_weights", "pace_ref"}  # fmt: skip
+    for k in a:  # the priors act in the live step only: training gives the same weights
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
-    table = b["piece_genre"].numpy()
-    assert table.shape == (6, 2) and np.isfinite(table).all() and np.abs(table).max() > 0
-    res = runs[2.0]
+    res = runs[1.5]
+    assert res.model.config.piece_songs == 3  # one column and one context per training song
+    for name, shape in (("piece_genre", (6, 2)), ("piece_song", (6, 3))):
+        table = b[name].numpy()
+        assert table.shape == shape and np.isfinite(table).all() and np.abs(table).max() > 0
+    C = res.model.config.context_dim
+    ctx = [d.features[:, 28:].numpy() for d in prepare(seqs[:3], res.norm, DWM23, 4, True)]
+    want = song_contexts(ctx, b["genre_mean"].numpy(), b["genre_std"].numpy())
+    assert want.shape == (3, C)
+    np.testing.assert_array_equal(b["song_context"].numpy(), want)  # each training song's sound
+    prepared = prepare(seqs[:3], res.norm, DWM23, 4, True)
+    pw = pace_weights(pose_channel_names(DWM23), res.norm.pose_mean, res.norm.pose_std)
+    np.testing.assert_array_equal(b["pace_weights"].numpy(), pw)
+    ref = pace_reference(
+        [d.poses.numpy() for d in prepared], [d.mask.numpy() for d in prepared], pw
+    )
+    assert float(b["pace_ref"][0]) == pytest.approx(ref, rel=1e-6)  # the training dances' pace
+    np.testing.assert_array_equal(b["piece_speed"].numpy(),
+                                  piece_speeds(b["piece_book"].numpy(), 1, pw))  # fmt: skip
     path = save_checkpoint(tmp_path / "g.pt", res.model, skeleton=DWM23,
                            feature_config=FeatureConfig(), norm=res.norm, rig=res.rig)  # fmt: skip
     d = Dancer(load_checkpoint(path, reader="numpy"))

@@ -65,6 +65,20 @@ class ModelConfig:
     #   is raised by this times how typical the piece is of the genre the music genre estimator
     #   names (log p(piece | genre) - log p(piece) on the training windows: the piece_genre
     #   buffer); in the live step only (step and the compiled step), not in training
+    piece_song: float = 0.0  # with pieces and genre_input, > 0: at a draw, each piece's logit
+    #   is also raised by this times how typical the piece is of the training song whose music
+    #   sounds nearest (its mean normalised music context, the song_context buffer; the table is
+    #   the piece_song buffer); in the live step only, as piece_genre
+    piece_songs: int = 0  # with piece_song: how many training songs the prior knows (set by
+    #   livedance train to the train split's songs; not written in a config)
+    piece_pace: float = 0.0  # with pieces, > 0: a pace prior, against long runs of fast or slow
+    #   pieces. The stream keeps its speed (pieces.pace_speed of each frame's change) averaged
+    #   over the last piece_pace_tau frames; where its log ratio to the training dances' mean
+    #   pace is beyond +-piece_pace_band, each piece's logit at a draw is lowered by this times
+    #   the excess times the piece's centred log speed (the piece_speed buffer): slower pieces
+    #   after a fast run, faster after a slow one. In the live step only, as piece_genre
+    piece_pace_tau: float = 50.0  # frames: the time constant of the pace's average
+    piece_pace_band: float = 0.3  # the log ratio of the pace to the data's it lets be
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHS:
@@ -91,12 +105,16 @@ class ModelConfig:
             self.pieces < 0
             or self.piece_length < 1
             or self.piece_members < 1
-            or min(self.piece_fade, self.piece_match, self.piece_velocity, self.piece_genre) < 0
+            or self.piece_songs < 0
+            or min(self.piece_fade, self.piece_match, self.piece_velocity) < 0
+            or min(self.piece_genre, self.piece_song, self.piece_pace, self.piece_pace_band) < 0
+            or not (self.piece_pace_tau >= 1)
             or not (self.piece_temperature > 0)
         ):
             raise ValueError(
-                "pieces, piece_fade, piece_match, piece_velocity and piece_genre must not be "
-                "negative, piece_length must be at least 1, and piece_temperature above 0"
+                "pieces, piece_fade, piece_match, piece_velocity, piece_genre, piece_song, "
+                "piece_songs, piece_pace and piece_pace_band must not be negative, piece_length "
+                "and piece_pace_tau must be at least 1, and piece_temperature above 0"
             )
         if self.pieces and (
             self.arch not in ("lstm-sa", "lstm", "am")
@@ -109,6 +127,10 @@ class ModelConfig:
             )
         if self.piece_genre and not (self.pieces and self.genre_input):
             raise ValueError("piece_genre needs a piece head (pieces) and genre_input")
+        if self.piece_song and not (self.pieces and self.genre_input):
+            raise ValueError("piece_song needs a piece head (pieces) and genre_input")
+        if self.piece_pace and not self.pieces:
+            raise ValueError("piece_pace needs a piece head (pieces)")
         if self.arch == "cnn" and self.lookback - self.cnn_layers * (self.kernel - 1) < 1:
             raise ValueError(
                 f"lookback {self.lookback} is too short for {self.cnn_layers} convolutions "

@@ -73,6 +73,11 @@ def weight_shapes(cfg: ModelConfig) -> dict[str, tuple[int, ...]]:
             shapes.update(piece_join=(P,))
         if cfg.piece_genre:
             shapes.update(piece_genre=(cfg.pieces, cfg.genre_input))
+        if cfg.piece_song:
+            shapes.update(piece_song=(cfg.pieces, cfg.piece_songs))
+            shapes.update(song_context=(cfg.piece_songs, cfg.context_dim))
+        if cfg.piece_pace:
+            shapes.update(piece_speed=(cfg.pieces,), pace_weights=(3, P), pace_ref=(1,))
     if cfg.genres:
         shapes.update({"genre_head.weight": (cfg.genres, H), "genre_head.bias": (cfg.genres,)})
     return shapes
@@ -124,6 +129,7 @@ class FastState:
         self.piece = np.zeros(2, np.int64)  # a piece head: the piece danced, the frame of it next
         self.piece_off = np.zeros(P, np.float32)  # ... and the join offset
         self.piece_vel = np.zeros(P, np.float32)  # ... and the last frame-to-frame change
+        self.pace = fs.pace_ref.copy()  # ... and the pace prior's average pace: the data's
         C, NL = len(fs.ctx_ch), len(fs.ctx_lags)
         self.ctx_mean = np.zeros(C)  # the music context: weighted means, variances ...
         self.ctx_var = np.zeros(C)
@@ -199,6 +205,20 @@ class FastStep:
         self.piece_genre = (  # (Q, G): how typical each piece is of each genre
             _f32(w("piece_genre")) if cfg.piece_genre else np.zeros((0, 0), np.float32)
         )
+        self.piece_song_w = float(cfg.piece_song)
+        self.piece_song = (  # (Q, S): how typical each piece is of each training song
+            _f32(w("piece_song")) if cfg.piece_song else np.zeros((0, 0), np.float32)
+        )
+        self.song_context = (  # (S, C): how each training song sounds
+            _f32(w("song_context")) if cfg.piece_song else np.zeros((0, 0), np.float32)
+        )
+        pace = bool(cfg.piece_pace)
+        self.piece_pace_w = float(cfg.piece_pace)
+        self.pace_band = float(cfg.piece_pace_band)
+        self.pace_a = float(np.float32(math.exp(-1.0 / cfg.piece_pace_tau)))
+        self.piece_speed = _f32(w("piece_speed")) if pace else np.zeros(0, np.float32)
+        self.pace_weights = _f32(w("pace_weights")) if pace else np.zeros((3, 0), np.float32)
+        self.pace_ref = _f32(w("pace_ref")) if pace else np.ones(1, np.float32)
         if cfg.pieces:
             self.book = _f32(w("piece_book"))  # (Q, length + 1, P)
             self.piece_fade = _f32(w("piece_fade"))  # (length,)
@@ -296,6 +316,16 @@ class FastStep:
             self.piece_match,
             self.piece_genre,
             self.piece_genre_w,
+            self.piece_song,
+            self.song_context,
+            self.piece_song_w,
+            self.piece_speed,
+            self.pace_weights,
+            self.pace_ref,
+            self.piece_pace_w,
+            self.pace_band,
+            self.pace_a,
+            st.pace,
         )
         return out
 

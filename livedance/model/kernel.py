@@ -264,6 +264,21 @@ def _genre(ctx, gw, gb, gm, gs, out):
 
 
 @_jit
+def _nearest_song(ctx, gm, gs, song_ctx):
+    """The row of ``song_ctx`` (S, C) nearest the context normalised as the genre estimator's
+    input, ``(ctx - gm) / gs``, in squared distance (the first of equals)."""
+    best, near = np.float32(np.inf), 0
+    for k in range(song_ctx.shape[0]):
+        acc = np.float32(0.0)
+        for i in range(ctx.shape[0]):
+            d = (ctx[i] - gm[i]) / gs[i] - song_ctx[k, i]
+            acc += d * d
+        if acc < best:
+            best, near = acc, k
+    return near
+
+
+@_jit
 def run_frames(
     frames,
     out,
@@ -318,6 +333,16 @@ def run_frames(
     piece_match,
     pgenre,
     piece_genre_w,
+    psong,
+    song_ctx,
+    piece_song_w,
+    pspeed,
+    pweights,
+    pace_ref,
+    piece_pace_w,
+    pace_band,
+    pace_a,
+    pace,
 ):
     """Steps ``frames`` (T, F) through the network, poses into ``out`` (T, P); state in place.
 
@@ -396,8 +421,29 @@ def run_frames(
                 wg = np.float32(piece_genre_w)
                 for i in range(Q):
                     yr[i] += pgenre[i, named] * wg
+            if piece_song_w > 0.0 and pst[1] == 0:  # the song prior, as DanceModel.step
+                near = _nearest_song(ctx, gm, gs, song_ctx)
+                ws = np.float32(piece_song_w)
+                for i in range(Q):
+                    yr[i] += psong[i, near] * ws
+            if piece_pace_w > 0.0 and pst[1] == 0:  # the pace prior, as DanceModel.step
+                lr = np.float32(np.log(pace[0] / pace_ref[0]))
+                over = max(abs(lr) - np.float32(pace_band), np.float32(0.0))
+                wo = np.float32(piece_pace_w) * (over if lr > 0 else -over)
+                for i in range(Q):
+                    yr[i] += -wo * pspeed[i]
             _play(yr, Q, members, book, pfade, pjoin, pst, poff, pvel, piece_vel_w, tp,
                   piece_match, u, prev)  # fmt: skip
+            if piece_pace_w > 0.0:  # the average pace, with this frame's change
+                moved, step = np.float32(0.0), np.float32(0.0)  # as pieces.pace_speed
+                for j in range(P):
+                    dv = pvel[j] * pweights[0, j]
+                    moved += dv * dv
+                    dv = (prev[j] - pweights[2, j]) * pweights[1, j]
+                    step += dv * dv
+                sq = moved + step
+                pa = np.float32(pace_a)
+                pace[0] = pa * pace[0] + (np.float32(1.0) - pa) * np.float32(np.sqrt(sq))
         elif residual:
             for j in range(P):
                 prev[j] += yr[j]

@@ -216,6 +216,16 @@ class DanceModel(nn.Module):
                     self.register_buffer("piece_join", torch.ones(cfg.pose_dim))
                 if cfg.piece_genre:  # how typical each piece is of each genre (set by training)
                     self.register_buffer("piece_genre", torch.zeros(cfg.pieces, cfg.genre_input))
+                if cfg.piece_song:  # ... of each training song, and how each song sounds
+                    if not cfg.piece_songs:
+                        raise ValueError("piece_song needs piece_songs (livedance train sets it)")
+                    S, C = cfg.piece_songs, cfg.context_dim
+                    self.register_buffer("piece_song", torch.zeros(cfg.pieces, S))
+                    self.register_buffer("song_context", torch.zeros(S, C))
+                if cfg.piece_pace:  # each piece's pace, what a pace is measured with, the data's
+                    self.register_buffer("piece_speed", torch.zeros(cfg.pieces))
+                    self.register_buffer("pace_weights", torch.zeros(3, cfg.pose_dim))
+                    self.register_buffer("pace_ref", torch.ones(1))
         elif cfg.arch == "sa":
             self.embed = nn.Linear(n_in, H)
             self.pos = nn.Parameter(torch.randn(cfg.lookback, H) * 0.02)
@@ -248,6 +258,8 @@ class DanceModel(nn.Module):
                 st["piece_at"] = torch.zeros(batch, dtype=torch.long, device=dev)
                 st["piece_off"] = torch.zeros(batch, cfg.pose_dim, device=dev)
                 st["piece_vel"] = torch.zeros(batch, cfg.pose_dim, device=dev)  # last change
+                if cfg.piece_pace:  # the pace prior's average pace: the data's to start with
+                    st["pace"] = self.pace_ref.expand(batch).clone()
         elif cfg.arch == "sa":
             st["window"] = torch.zeros(batch, cfg.lookback, cfg.hidden, device=dev)
         else:
@@ -380,6 +392,41 @@ class DanceModel(nn.Module):
         genre the estimator names (its likeliest, the first of equals), as the compiled step."""
         table = self.piece_genre[:, genre_p.argmax(1)].T  # (B, Q)
         return table * torch.tensor(self.config.piece_genre, dtype=table.dtype)
+
+    def nearest_song(self, music: Tensor) -> Tensor:
+        """(B,) long: the training song whose mean music context (``song_context``, normalised
+        as the genre estimator's input) is nearest the music's (B, F + C) context, in squared
+        distance (the first of equals), as the compiled step."""
+        z = (music[:, self.config.n_features :] - self.genre_mean) / self.genre_std  # (B, C)
+        gap = z.unsqueeze(1) - self.song_context.unsqueeze(0)  # (B, S, C)
+        return (gap * gap).sum(2).argmin(1)
+
+    def _song_bias(self, music: Tensor) -> Tensor:
+        """(B, Q) float32: ``piece_song`` times the column of the ``piece_song`` table of the
+        training song that sounds nearest (``nearest_song``), as the compiled step."""
+        table = self.piece_song[:, self.nearest_song(music)].T  # (B, Q)
+        return table * torch.tensor(self.config.piece_song, dtype=table.dtype)
+
+    def _pace_bias(self, pace: Tensor) -> Tensor:
+        """(B, Q) float32: the pace prior at a draw, from the stream's average pace (B,): minus
+        ``piece_pace`` times the log ratio of the pace to the training dances' (``pace_ref``)
+        beyond the band (0 inside it) times each piece's centred log speed, as the compiled
+        step."""
+        cfg = self.config
+        r = torch.log(pace / self.pace_ref)  # (B,)
+        over = torch.clamp(r.abs() - cfg.piece_pace_band, min=0.0) * torch.sign(r)
+        w = torch.tensor(cfg.piece_pace, dtype=pace.dtype)
+        return -(w * over).unsqueeze(1) * self.piece_speed.unsqueeze(0)
+
+    def _pace(self, pace: Tensor, change: Tensor, frame: Tensor) -> Tensor:
+        """The average pace (B,) after ``frame`` (B, P), whose change from the frame before is
+        ``change``: an exponential average with ``piece_pace_tau`` frames of
+        ``pieces.pace_speed``, as the compiled step."""
+        a = torch.tensor(math.exp(-1.0 / self.config.piece_pace_tau), dtype=pace.dtype)
+        w = self.pace_weights
+        moved, step = change * w[0], (frame - w[2]) * w[1]
+        speed = torch.sqrt((moved * moved).sum(1) + (step * step).sum(1))
+        return a * pace + (1.0 - a) * speed
 
     def _joined(self, x: Tensor) -> Tensor:
         """``x`` (..., P) on the channels a join offsets only (``piece_join``; with a linear fade
@@ -588,7 +635,13 @@ class DanceModel(nn.Module):
             u = draws[0] if draws is not None else None
             if self.config.piece_genre:  # the genre prior (live only): pieces of the music's genre
                 y = y + self._genre_bias(self._genre_p(music))
+            if self.config.piece_song:  # the song prior (live only): of the nearest-sounding song
+                y = y + self._song_bias(music)
+            if self.config.piece_pace:  # the pace prior (live only): against long fast/slow runs
+                y = y + self._pace_bias(old["pace"])
             y = self._play(y, prev, old, state, temperature, u)
+            if self.config.piece_pace:
+                state["pace"] = self._pace(old["pace"], state["piece_vel"], state["prev"])
         if self.config.feedback_noise and temperature > 0:
             z = torch.from_numpy(draws[1].astype(np.float32)) if draws is not None else None
             z = torch.randn_like(y) if z is None else z.expand_as(y)

@@ -157,7 +157,8 @@ def piece_genres(
     p(piece) over every fully known window of the sequences (``poses`` with genre index
     ``genres``), a window's piece being the cluster of its nearest codebook row (as
     ``DanceModel.piece_labels`` names it), with ``alpha`` added to every count. The genre prior
-    of ``ModelConfig.piece_genre`` adds the column of the genre the music estimator names."""
+    of ``ModelConfig.piece_genre`` adds the column of the genre the music estimator names; with
+    each training song as its own "genre" it is the table of the song prior (``piece_song``)."""
     Q, length = len(book) // members, book.shape[1] - 1
     rows = book.reshape(len(book), -1).astype(np.float32)
     rr = (rows * rows).sum(1)
@@ -176,12 +177,75 @@ def piece_genres(
     return (np.log(p_qg) - np.log(p_q)[:, None]).astype(np.float32)
 
 
+def pace_weights(channels: list[str], pose_mean: np.ndarray, pose_std: np.ndarray) -> np.ndarray:
+    """(3, P) float32: how ``pace_speed`` reads a normalised frame and its change from the frame
+    before, so that the pace follows the joints' speed in the world (m a frame, over the whole
+    body). Row 0 weighs the changes of the channels that place the body (the pose's std, back to
+    metres; 0 on the root's step and turn, ``JOIN_FREE``). Rows 1 and 2 read the step and turn
+    themselves, velocities (row 2: the normalised value of standing still): the step moves every
+    joint (sqrt(J) times its std) and the turn moves each joint by its distance from the root
+    (sqrt(J) times the mean pose's radius about the root, times its std)."""
+    mean, std = np.asarray(pose_mean, np.float64), np.asarray(pose_std, np.float64)
+    joints = [c for c in channels if not c.startswith("root_")]
+    J = max(1, len(joints) // 3)
+    flat = [i for i, c in enumerate(channels) if c.endswith((".x", ".z")) and c in joints]
+    radius = np.sqrt((mean[flat] ** 2).sum() / J) if flat else 0.0
+    w = np.zeros((3, len(channels)), np.float64)
+    for i, c in enumerate(channels):
+        if c not in JOIN_FREE:
+            w[0, i] = std[i]
+        else:
+            w[1, i] = np.sqrt(J) * std[i] * (radius if c == "root_dyaw" else 1.0)
+            w[2, i] = -mean[i] / std[i]
+    return w.astype(np.float32)
+
+
+def pace_speed(change: np.ndarray, frame: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The pace of normalised frames ``frame`` (..., P) that changed by ``change`` from the frame
+    before (``pace_weights``: the norm of the body's motion in the world, m a frame), as the
+    live step measures each frame."""
+    w = np.asarray(weights, np.float32)
+    a = np.asarray(change, np.float32) * w[0]
+    b = (np.asarray(frame, np.float32) - w[2]) * w[1]
+    return np.sqrt((a * a).sum(-1) + (b * b).sum(-1))
+
+
+def piece_speeds(book: np.ndarray, members: int, weights: np.ndarray) -> np.ndarray:
+    """(Q,) float32: each piece's log mean pace over its frames and members, less the mean over
+    the pieces (the pace prior lowers the fast pieces' logits after a fast run, the slow ones'
+    after a slow run)."""
+    Q = len(book) // members
+    pace = pace_speed(np.diff(book, axis=1), book[:, 1:], weights)
+    logs = np.log(np.maximum(pace.reshape(Q, members, -1).mean((1, 2)), 1e-8)).astype(np.float64)
+    return (logs - logs.mean()).astype(np.float32)
+
+
+def pace_reference(poses: list[np.ndarray], masks: list[np.ndarray], weights: np.ndarray) -> float:
+    """The training dances' mean pace: ``pace_speed`` of every frame whose frame before is fully
+    known too, of the normalised ``poses``."""
+    total, n = 0.0, 0
+    for p, m in zip(poses, masks):
+        known = np.asarray(m, bool).all(axis=1)
+        both = known[1:] & known[:-1]
+        if both.any():
+            pace = pace_speed(np.diff(p, axis=0)[both], np.asarray(p)[1:][both], weights)
+            total += float(pace.astype(np.float64).sum())
+            n += int(both.sum())
+    if not n:
+        raise ValueError("no two fully known frames in a row to measure the pace from")
+    return total / n
+
+
 __all__ = [
     "JOIN_FREE",
     "draw_piece",
     "fade",
     "fit_pieces",
     "join_mask",
+    "pace_reference",
+    "pace_weights",
+    "pace_speed",
     "piece_genres",
+    "piece_speeds",
     "piece_windows",
 ]

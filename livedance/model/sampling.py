@@ -34,6 +34,7 @@ LOG_SIGMA_MIN, LOG_SIGMA_MAX = -7.0, 2.0  # clamp of the mixture's log standard 
 CONTEXT_CHANNELS: tuple[str, ...] = ("log_rms", "onset_strength")
 CONTEXT_TAU = 100.0  # frames (4 s at 25 fps): time constant of the context's averages
 CONTEXT_EPS = 1e-3  # added to the weighted variance before dividing
+CONTEXT_WARMUP = 250  # frames (10 s at 25 fps) that warm the averages up, left out of fits
 
 
 def stream_key(seed: int) -> np.uint64:
@@ -197,7 +198,7 @@ def fit_genre_estimator(
     labels: list[int],
     n_genres: int,
     *,
-    skip: int = 250,
+    skip: int = CONTEXT_WARMUP,
     every: int = 10,
     l2: float = 0.1,
     steps: int = 500,
@@ -226,8 +227,24 @@ def fit_genre_estimator(
     return w.astype(f32), b.astype(f32), mean.astype(f32), std.astype(f32)
 
 
+def song_contexts(
+    contexts: list[np.ndarray], mean: np.ndarray, std: np.ndarray, skip: int = CONTEXT_WARMUP
+) -> np.ndarray:
+    """How each song sounds, (S, C) float32: the mean of its context (T, C) from frame ``skip``
+    on (the last frame of a shorter song), normalised by the genre estimator's ``mean`` and
+    ``std``. The song prior of ``ModelConfig.piece_song`` finds the nearest of these."""
+    rows = []
+    for c in contexts:
+        c = np.asarray(c, np.float32)
+        c = c[skip:] if len(c) > skip else c[-1:]
+        rows.append(((c - mean) / std).mean(0))
+    return np.stack(rows).astype(np.float32)
+
+
 __all__ = [
+    "CONTEXT_WARMUP",
     "fit_genre_estimator",
+    "song_contexts",
     "genre_probabilities",
     "CONTEXT_CHANNELS",
     "ContextState",

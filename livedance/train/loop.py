@@ -53,10 +53,22 @@ from livedance.model.network import (
     masked_mse,
     speed_error,
 )
-from livedance.model.pieces import fit_pieces, join_mask, piece_genres
+from livedance.model.pieces import (
+    fit_pieces,
+    join_mask,
+    pace_reference,
+    pace_weights,
+    piece_genres,
+    piece_speeds,
+)
 from livedance.model.poses import encode_poses, pose_channel_names
 from livedance.model.rig import Rig, rig_for_training
-from livedance.model.sampling import context_indices, fit_genre_estimator, music_context
+from livedance.model.sampling import (
+    context_indices,
+    fit_genre_estimator,
+    music_context,
+    song_contexts,
+)
 from livedance.skeleton import Skeleton
 from livedance.train.config import POSE_TERM_WEIGHTS, RunConfig, TrainConfig
 from livedance.train.style import StyleCritic, autocorrelation, joint_speeds
@@ -612,6 +624,8 @@ def train_model(
             print(f"style critic: {fitted:.3f} of the training songs' windows named right")
     val_len = min(cfg.final_schedule()[0] * 4, max((len(d.poses) for d in va), default=0))
     val_chunks = fixed_chunks(va, val_len) if val_len >= 2 else None
+    if model_config.piece_song:  # the song prior knows every training song
+        model_config = dataclasses.replace(model_config, piece_songs=len(tr))
     model = DanceModel(model_config)
     if model_config.genre_input:  # the fixed music genre estimator, from the train songs only
         F, C = model_config.n_features, model_config.context_dim
@@ -623,6 +637,9 @@ def train_model(
         with torch.no_grad():
             for buf, value in zip(("genre_w", "genre_b", "genre_mean", "genre_std"), est):
                 getattr(model, buf).copy_(torch.from_numpy(value))
+            if model_config.piece_song:  # how each training song sounds (the song prior)
+                songs = song_contexts([d.features[:, F : F + C].numpy() for d in tr], *est[2:])
+                model.song_context.copy_(torch.from_numpy(songs))
     if model_config.pieces:  # the codebook of motion pieces, from the train songs only
         _check_piece_training(cfg, model_config)
         poses, masks = [d.poses.numpy() for d in tr], [d.mask.numpy() for d in tr]
@@ -644,6 +661,16 @@ def train_model(
                 table = piece_genres(book, model_config.piece_members, poses, masks, genres,
                                      len(names))  # fmt: skip
                 model.piece_genre.copy_(torch.from_numpy(table))
+            if model_config.piece_song:  # ... and of each training song (the song prior)
+                S = len(tr)
+                table = piece_genres(book, model_config.piece_members, poses, masks, [*range(S)], S)
+                model.piece_song.copy_(torch.from_numpy(table))
+            if model_config.piece_pace:  # each piece's pace and the dances' (the pace prior)
+                pw = pace_weights(pose_channel_names(skeleton), norm.pose_mean, norm.pose_std)
+                speeds = piece_speeds(book, model_config.piece_members, pw)
+                model.piece_speed.copy_(torch.from_numpy(speeds))
+                model.pace_weights.copy_(torch.from_numpy(pw))
+                model.pace_ref.fill_(pace_reference(poses, masks, pw))
     model.train()
     bone_loss = BoneLoss(skeleton, norm)
     rhythm_loss = RhythmLoss(skeleton, norm, cfg.rhythm_lag)
