@@ -72,11 +72,12 @@ class ModelConfig:
     piece_songs: int = 0  # with piece_song: how many training songs the prior knows (set by
     #   livedance train to the train split's songs; not written in a config)
     piece_pace: float = 0.0  # with pieces, > 0: a pace prior, against long runs of fast or slow
-    #   pieces. The stream keeps its speed (pieces.pace_speed of each frame's change) averaged
-    #   over the last piece_pace_tau frames; where its log ratio to the training dances' mean
-    #   pace is beyond +-piece_pace_band, each piece's logit at a draw is lowered by this times
-    #   the excess times the piece's centred log speed (the piece_speed buffer): slower pieces
-    #   after a fast run, faster after a slow one. In the live step only, as piece_genre
+    #   pieces. The stream keeps its pace (pieces.pace_speed of each frame: the body's motion in
+    #   the world) averaged over the last piece_pace_tau frames; where its log ratio to the mean
+    #   pace of the training dances is beyond +-piece_pace_band, each piece's logit at a draw is
+    #   lowered by this times the excess times the piece's centred log speed (the piece_speed
+    #   buffer): slower pieces after a fast run, faster after a slow one. In the live step only,
+    #   as piece_genre
     piece_pace_tau: float = 50.0  # frames: the time constant of the pace's average
     piece_pace_band: float = 0.3  # the log ratio of the pace to the data's it lets be
 
