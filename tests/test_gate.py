@@ -83,14 +83,19 @@ def _dances_again(returns: list[float]) -> None:
     assert np.mean(returns) > 0.7, returns
 
 
-def _sessions(feats: np.ndarray, gate_db: float | None):
-    """The shipped model through the session's frame hooks on ``feats``, once per seed in
-    ``SEEDS``: yields (world joints (T, J, 3), the chain)."""
+def _sessions(audio: np.ndarray, rate: int, gate_db: float | None, block: int | None = None):
+    """The shipped model through the session's frame hooks on the features of ``audio`` (pushed
+    whole, or in blocks of ``block`` samples), once per seed in ``SEEDS``: yields (world joints
+    (T, J, 3), the chain)."""
+    from livedance.features import FeatureExtractor
     from livedance.model.dancer import load_dancer
     from livedance.run.hooks import build_hooks
     from livedance.run.session import SessionOptions
 
     dancer = load_dancer(MODEL)
+    ex = FeatureExtractor(dancer.feature_config, input_rate=rate)
+    step = len(audio) if block is None else block
+    feats = np.concatenate([ex.push(audio[i : i + step]) for i in range(0, len(audio), step)])
     for seed in SEEDS:
         dancer.reset(seed)
         chain = PoseChain(dancer, build_hooks(SessionOptions(gate_db=gate_db), dancer, []))
@@ -101,17 +106,6 @@ def _sessions(feats: np.ndarray, gate_db: float | None):
         yield np.array(world), chain
 
 
-def _features(audio: np.ndarray, rate: int, block: int | None = None) -> np.ndarray:
-    """The shipped model's features of ``audio``, pushed whole or in blocks of ``block``."""
-    from livedance.features import FeatureExtractor
-    from livedance.model.checkpoint import load_checkpoint
-
-    ex = FeatureExtractor(load_checkpoint(MODEL, reader="numpy").feature_config, input_rate=rate)
-    if block is None:
-        return ex.push(audio)
-    return np.concatenate([ex.push(audio[i : i + block]) for i in range(0, len(audio), block)])
-
-
 def test_rest_in_silence_with_the_shipped_model(song):
     """Real music, 4 s of silence, real music again: the frame hooks as the session runs them."""
     from livedance.audio.decode import load_audio
@@ -120,7 +114,7 @@ def test_rest_in_silence_with_the_shipped_model(song):
     b, _ = load_audio(song, start=48, duration=5)
     audio = np.concatenate([a, np.zeros((4 * rate, a.shape[1]), np.float32), b])
     returns = []
-    for world, chain in _sessions(_features(audio, rate, 4096), GATE_DB):
+    for world, chain in _sessions(audio, rate, GATE_DB, block=4096):
         returns.append(_check_rest_and_return(world, silence_at=8.0, music_at=12.0))
         # at rest the model pauses: from the gate's full rest (closed 0.5 s after the silence
         # began, then 1 s of easing) until the music returns, about 2.5 s of the 4
@@ -159,7 +153,7 @@ def test_gate_off_keeps_dancing_in_silence(song):
     a, rate = load_audio(song, start=40, duration=3)
     audio = np.concatenate([a, np.zeros((4 * rate, a.shape[1]), np.float32)])
     last = []
-    for world, chain in _sessions(_features(audio, rate), None):
+    for world, chain in _sessions(audio, rate, None):
         assert chain.idle_frames == 0
         mean, _ = _speeds(world)
         last.append(float(mean[-25:].mean()))

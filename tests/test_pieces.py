@@ -24,6 +24,7 @@ from livedance.model.pieces import (
     piece_genres,
     piece_speeds,
     piece_windows,
+    window_pieces,
 )
 from livedance.model.poses import pose_channel_names
 from livedance.skeleton import DWM23
@@ -246,7 +247,7 @@ def test_piece_genres_say_how_typical_each_piece_is_of_each_genre() -> None:
     a, b = wavy(60, 0.05, 0), wavy(60, 0.21, 1)  # two "genres", each dancing its own motion
     known = np.ones((60, P), bool)
     book = fit_pieces([a, b], [known, known], count=4, length=3, seed=0)
-    table = piece_genres(book, 1, [a, b, b], [known] * 3, [0, 1, 1], 3)
+    table = piece_genres(window_pieces(book, 1, [a, b, b], [known] * 3), [0, 1, 1], 3, 4)
     assert table.shape == (4, 3) and table.dtype == np.float32
     p_q = np.exp(table[:, 2])  # genre 2 has no windows: p(piece | 2) is uniform, 1 / Q
     p_q = 1.0 / (4 * p_q)  # so its column is -log(Q p(piece)): p(piece) from it

@@ -143,35 +143,45 @@ def fade(length: int, tau: float = 0.0) -> np.ndarray:
     return (1.0 - k / length).astype(np.float32)
 
 
-def piece_genres(
+def window_pieces(
     book: np.ndarray,
     members: int,
     poses: list[np.ndarray],
     masks: list[np.ndarray],
-    genres: list[int],
-    n_genres: int,
-    alpha: float = 1.0,
     block: int = 4096,
-) -> np.ndarray:
-    """How typical each piece is of each genre, (Q, G) float32: log p(piece | genre) - log
-    p(piece) over every fully known window of the sequences (``poses`` with genre index
-    ``genres``), a window's piece being the cluster of its nearest codebook row (as
-    ``DanceModel.piece_labels`` names it), with ``alpha`` added to every count. The genre prior
-    of ``ModelConfig.piece_genre`` adds the column of the genre the music estimator names; with
-    each training song as its own "genre" it is the table of the song prior (``piece_song``)."""
-    Q, length = len(book) // members, book.shape[1] - 1
+) -> list[np.ndarray]:
+    """The piece of every fully known window of each sequence, a list of (N_i,) int64 (empty for
+    a sequence too short or with no such window): the cluster of the window's nearest codebook
+    row, as ``DanceModel.piece_labels`` names it. ``piece_genres`` counts them."""
+    length = book.shape[1] - 1
     rows = book.reshape(len(book), -1).astype(np.float32)
     rr = (rows * rows).sum(1)
-    counts = np.zeros((Q, n_genres), np.float64)
-    for p, m, g in zip(poses, masks, genres):
+    out = []
+    for p, m in zip(poses, masks):
         try:
             X = piece_windows([p], [m], length)
         except ValueError:  # too short, or no fully known window in this sequence
+            out.append(np.zeros(0, np.int64))
             continue
         X = X.reshape(len(X), -1)
-        for i in range(0, len(X), block):
-            q = (rr[None] - 2.0 * (X[i : i + block] @ rows.T)).argmin(1) // members
-            np.add.at(counts[:, g], q, 1.0)
+        q = [(rr[None] - 2.0 * (X[i : i + block] @ rows.T)).argmin(1) // members
+             for i in range(0, len(X), block)]  # fmt: skip
+        out.append(np.concatenate(q).astype(np.int64))
+    return out
+
+
+def piece_genres(
+    pieces: list[np.ndarray], genres: list[int], n_genres: int, n_pieces: int, alpha: float = 1.0
+) -> np.ndarray:
+    """How typical each piece is of each genre, (Q, G) float32: log p(piece | genre) - log
+    p(piece) over the windows' pieces of the sequences (``window_pieces``; sequence i of genre
+    index ``genres[i]``), with ``alpha`` added to every count. The genre prior of
+    ``ModelConfig.piece_genre`` adds the column of the genre the music estimator names; with
+    each training song as its own "genre" it is the table of the song prior (``piece_song``)."""
+    Q = n_pieces
+    counts = np.zeros((Q, n_genres), np.float64)
+    for q, g in zip(pieces, genres):
+        np.add.at(counts[:, g], q, 1.0)
     p_qg = (counts + alpha) / (counts.sum(0) + alpha * Q)
     p_q = (counts.sum(1) + alpha) / (counts.sum() + alpha * Q)
     return (np.log(p_qg) - np.log(p_q)[:, None]).astype(np.float32)
@@ -248,4 +258,5 @@ __all__ = [
     "piece_genres",
     "piece_speeds",
     "piece_windows",
+    "window_pieces",
 ]

@@ -60,6 +60,7 @@ from livedance.model.pieces import (
     pace_weights,
     piece_genres,
     piece_speeds,
+    window_pieces,
 )
 from livedance.model.poses import encode_poses, pose_channel_names
 from livedance.model.rig import Rig, rig_for_training
@@ -656,14 +657,15 @@ def train_model(
             if model_config.piece_fade:
                 join = join_mask(pose_channel_names(skeleton))
                 model.piece_join.copy_(torch.from_numpy(join))
+            Q = model_config.pieces
+            if model_config.piece_genre or model_config.piece_song:  # each window's piece
+                labels = window_pieces(book, model_config.piece_members, poses, masks)
             if model_config.piece_genre:  # how typical each piece is of each genre (the prior)
                 genres = [names.index(d.genre) for d in tr]
-                table = piece_genres(book, model_config.piece_members, poses, masks, genres,
-                                     len(names))  # fmt: skip
+                table = piece_genres(labels, genres, len(names), Q)
                 model.piece_genre.copy_(torch.from_numpy(table))
             if model_config.piece_song:  # ... and of each training song (the song prior)
-                S = len(tr)
-                table = piece_genres(book, model_config.piece_members, poses, masks, [*range(S)], S)
+                table = piece_genres(labels, [*range(len(tr))], len(tr), Q)
                 model.piece_song.copy_(torch.from_numpy(table))
             if model_config.piece_pace:  # each piece's pace and the dances' (the pace prior)
                 pw = pace_weights(pose_channel_names(skeleton), norm.pose_mean, norm.pose_std)
