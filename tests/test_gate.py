@@ -147,6 +147,68 @@ def test_the_model_at_rest_keeps_its_state_in_the_music():
     assert len(rec.seen) == len(frames) - chain.idle_frames
 
 
+class _Recording:
+    """A dancer that records the frames it steps (their index, given by the caller) and the pose
+    the network gives for each, and passes ``snapshot`` and ``restore`` on."""
+
+    def __init__(self, dancer):
+        self.dancer, self.frame, self.stepped, self.poses = dancer, 0, [], []
+        self.snapshot, self.restore = dancer.snapshot, dancer.restore
+
+    def step(self, f):
+        out = self.dancer.step(f)
+        self.stepped.append(self.frame)
+        self.poses.append(self.dancer.state.prev.copy())  # the network's (normalised) pose
+        return out
+
+
+def test_the_silence_leaves_no_trace_in_the_model(song):
+    """At rest the model goes back to its state before the silence: after the music returns it
+    dances, bit for bit, what it dances on the song with the silence cut out."""
+    from livedance.audio.decode import load_audio
+    from livedance.features import FeatureExtractor
+    from livedance.model.dancer import load_dancer
+    from livedance.run.hooks import build_hooks
+    from livedance.run.session import SessionOptions
+
+    a, rate = load_audio(song, start=40, duration=6)
+    b, _ = load_audio(song, start=46, duration=4)
+    audio = np.concatenate([a, np.zeros((4 * rate, a.shape[1]), np.float32), b])
+    dancer = load_dancer(MODEL)
+    feats = FeatureExtractor(dancer.feature_config, input_rate=rate).push(audio)
+    dancer.reset(3)
+    rec = _Recording(dancer)
+    chain = PoseChain(rec, build_hooks(SessionOptions(gate_db=GATE_DB), dancer, []))
+    snapped_at = restored_at = None
+    for k, f in enumerate(feats):
+        rec.frame = k
+        chain(k, f)
+        if snapped_at is None and chain._before_silence is not None:
+            snapped_at = len(rec.stepped) - 1  # the first quiet frame was stepped after it
+        if restored_at is None and chain.restored:
+            restored_at = len(rec.stepped)
+    assert chain.restored == 1 and chain.idle_frames > 0
+    assert snapped_at is not None and restored_at is not None
+    first_quiet = rec.stepped[snapped_at]
+    assert 5.9 * FPS < first_quiet < 6.3 * FPS  # the silence begins after 6 s
+    kept = rec.stepped[:snapped_at] + rec.stepped[restored_at:]  # the frames the model kept
+    for frames, same in ((kept, True), (rec.stepped, False)):  # the silence cut out, or not
+        dancer.reset(3)
+        ref = []
+        for k in frames:
+            dancer.step(feats[k])
+            ref.append(dancer.state.prev.copy())
+        got = rec.poses[:snapped_at] + rec.poses[restored_at:]
+        ref = ref[:snapped_at] + ref[len(frames) - len(got) + snapped_at :]
+        assert np.array_equal(np.stack(got), np.stack(ref)) is same
+    snap = dancer.snapshot()  # a reset between the snapshot and the rest: the new stream stays
+    dancer.step(feats[0])
+    dancer.reset(4)
+    fresh = dancer.snapshot()[1]
+    dancer.restore(snap)
+    assert np.array_equal(dancer.state.prev, fresh[0].prev) and dancer.state.piece[0] == -1
+
+
 def test_gate_off_keeps_dancing_in_silence(song):
     from livedance.audio.decode import load_audio
 

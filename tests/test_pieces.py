@@ -23,8 +23,10 @@ from livedance.model.pieces import (
     pace_weights,
     piece_genres,
     piece_speeds,
+    piece_transitions,
     piece_windows,
     window_pieces,
+    window_starts,
 )
 from livedance.model.poses import pose_channel_names
 from livedance.skeleton import DWM23
@@ -263,16 +265,22 @@ def test_piece_genres_say_how_typical_each_piece_is_of_each_genre() -> None:
 
 
 def genre_piece_model(
-    weight: float, G: int = 3, song: float = 0.0, S: int = 4, pace: float = 0.0
+    weight: float,
+    G: int = 3,
+    song: float = 0.0,
+    S: int = 4,
+    pace: float = 0.0,
+    next: float = 0.0,
 ) -> DanceModel:
     """A small piece model with the genre prior at ``weight``, the song prior at ``song`` (``S``
-    songs) and the pace prior at ``pace``, its tables and songs drawn at random."""
+    songs), the pace prior at ``pace`` and the transition prior at ``next``, its tables and songs
+    drawn at random."""
     torch.manual_seed(0)
     cfg = ModelConfig(arch="lstm-sa", n_features=28, pose_dim=P, hidden=8, lookback=3,
                       context=4, context_means=True, genre_input=G, pieces=6, piece_length=3,
                       piece_fade=6.0, piece_members=2, piece_genre=weight, piece_song=song,
                       piece_songs=S if song else 0, piece_pace=pace, piece_pace_tau=5.0,
-                      piece_pace_band=0.1)  # fmt: skip
+                      piece_pace_band=0.1, piece_next=next)  # fmt: skip
     model = DanceModel(cfg).eval()
     rng = np.random.default_rng(2)
     with torch.no_grad():
@@ -291,6 +299,9 @@ def genre_piece_model(
             model.piece_speed.copy_(torch.from_numpy(piece_speeds(model.piece_book.numpy(), 2,
                                                                   weights)))  # fmt: skip
             model.pace_ref.fill_(0.3)
+        if next:
+            ahead = 4.0 * np.roll(np.eye(6), 1, axis=1)  # each piece is followed by the next
+            model.piece_next.copy_(torch.from_numpy(rng.normal(size=(6, 6)) + ahead))
     return model
 
 
@@ -429,6 +440,54 @@ def test_the_pace_prior_lowers_fast_pieces_after_a_fast_run_and_slow_after_a_slo
         ModelConfig(pieces=4, piece_pace=1.0, piece_pace_tau=0.5)
 
 
+def test_window_starts_are_the_first_frames_of_the_known_windows() -> None:
+    poses = wavy(30, 0.1, 0)
+    known = np.ones((30, P), bool)
+    known[12, 5] = False  # one unknown value: no window through frame 12
+    starts = window_starts(known, 3)
+    assert starts.tolist() == [*range(0, 9), *range(13, 27)]
+    want = piece_windows([poses], [known], 3)
+    np.testing.assert_array_equal(poses[starts[:, None] + np.arange(4)], want)
+    assert window_starts(known[:3], 3).size == 0  # shorter than a window
+
+
+def test_piece_transitions_say_which_piece_follows_which_in_the_dances() -> None:
+    L, Q = 3, 4
+    known = np.ones((40, P), bool)
+    known[20] = False  # a gap: no pair of windows across it
+    starts = window_starts(known, L)
+    order = np.array([0, 2, 1, 3])  # the dance goes piece 0, 2, 1, 3, 0, ... every L frames
+    labels = order[(starts // L) % 4]
+    table = piece_transitions([labels], [known], L, Q, alpha=0.1)
+    assert table.shape == (Q, Q) and table.dtype == np.float32
+    for q in range(Q):  # each piece's likeliest next piece is the one the dance goes on with
+        nxt = order[(int(np.flatnonzero(order == q)[0]) + 1) % 4]
+        assert int(np.argmax(table[q])) == nxt and table[q, nxt] > 0 > table[q, q]
+    counts = np.zeros((Q, Q))  # the counts, by hand: windows L frames apart, both known
+    pos = {int(v): i for i, v in enumerate(starts)}
+    for i, v in enumerate(starts):
+        if int(v) + L in pos:
+            counts[labels[i], labels[pos[int(v) + L]]] += 1
+    p_next = (counts + 0.1) / (counts.sum(1, keepdims=True) + 0.4)
+    p_q = (counts.sum(0) + 0.1) / (counts.sum() + 0.4)
+    np.testing.assert_allclose(table, np.log(p_next) - np.log(p_q)[None], rtol=1e-5)
+    with pytest.raises(ValueError, match="labels"):
+        piece_transitions([labels[:-1]], [known], L, Q)
+
+
+def test_the_transition_prior_raises_the_pieces_that_follow_the_one_being_danced() -> None:
+    model = genre_piece_model(0.0, next=1.5)
+    bias = model._next_bias(torch.tensor([-1, 0, 5, 8]))  # none yet, rows of clusters 0, 2, 4
+    assert torch.equal(bias[0], torch.zeros(6))  # a fresh stream's first draw has no prior
+    for row, q in ((1, 0), (2, 2), (3, 4)):  # two members a cluster: row 5 is cluster 2
+        np.testing.assert_array_equal(bias[row].numpy(), 1.5 * model.piece_next[q].numpy())
+    assert model.init_state(2)["piece"].tolist() == [-1, -1]
+    with pytest.raises(ValueError, match="piece_next needs"):
+        ModelConfig(piece_next=1.0)
+    with pytest.raises(ValueError, match="must not be"):
+        ModelConfig(pieces=4, piece_next=-1.0)
+
+
 @pytest.mark.parametrize("temperature", [1.0, 0.5, 0.0])
 def test_the_compiled_step_draws_with_the_priors_as_the_torch_step(temperature) -> None:
     from livedance.features import FeatureConfig
@@ -439,8 +498,10 @@ def test_the_compiled_step_draws_with_the_priors_as_the_torch_step(temperature) 
     ctx = ContextState(context_indices(FeatureConfig().names), 4, 28)
     music = torch.from_numpy(np.stack([np.concatenate([f, ctx.update(f)]) for f in feats]))
     runs = {}
-    for weight, song, pace in ((0, 0, 0), (3, 0, 0), (0, 3, 0), (3, 2, 0), (0, 0, 5), (3, 2, 20)):
-        model = genre_piece_model(weight, song=song, pace=pace)
+    combos = ((0, 0, 0, 0), (3, 0, 0, 0), (0, 3, 0, 0), (3, 2, 0, 0), (0, 0, 5, 0), (3, 2, 20, 0),
+              (0, 0, 0, 8), (3, 2, 20, 4))  # fmt: skip
+    for weight, song, pace, nxt in combos:
+        model = genre_piece_model(weight, song=song, pace=pace, next=nxt)
         with torch.no_grad():  # livelier logits than the initial ones, so that the draws vary
             model.head.weight.mul_(5.0)
             if song:  # songs that sound as the stream does at four moments: it nears each
@@ -462,12 +523,13 @@ def test_the_compiled_step_draws_with_the_priors_as_the_torch_step(temperature) 
         np.testing.assert_allclose(out, np.stack(ref), rtol=1e-4, atol=1e-4)
         if pace:  # the average pace, frame after frame, as the torch step keeps it
             assert float(st.pace[0]) == pytest.approx(float(s["pace"][0]), rel=1e-4)
-        runs[weight, song, pace] = out
-    for priors in ((3, 0, 0), (0, 3, 0), (3, 2, 0), (0, 0, 5)):  # each prior changes the pieces
-        assert not np.array_equal(runs[0, 0, 0], runs[priors])
-    assert not np.array_equal(runs[3, 0, 0], runs[3, 2, 0])
-    if temperature:  # the three together (the likeliest piece can stay the genre's and song's)
-        assert not np.array_equal(runs[3, 2, 0], runs[3, 2, 20])
+        runs[weight, song, pace, nxt] = out
+    for priors in ((3, 0, 0, 0), (0, 3, 0, 0), (3, 2, 0, 0), (0, 0, 5, 0), (0, 0, 0, 8)):
+        assert not np.array_equal(runs[0, 0, 0, 0], runs[priors])  # each prior changes the pieces
+    assert not np.array_equal(runs[3, 0, 0, 0], runs[3, 2, 0, 0])
+    if temperature:  # all together (the likeliest piece can stay the genre's and song's)
+        assert not np.array_equal(runs[3, 2, 0, 0], runs[3, 2, 20, 0])
+        assert not np.array_equal(runs[3, 2, 20, 0], runs[3, 2, 20, 4])
 
 
 def test_piece_training_learns_the_pieces_and_its_dancer_is_seeded(tmp_path: Path) -> None:
@@ -522,13 +584,13 @@ def test_piece_training_stores_the_prior_tables_and_the_priors_leave_training_al
         mc = ModelConfig(n_features=28, pose_dim=P, hidden=16, lookback=3, pieces=6,
                          piece_length=4, piece_fade=10.0, context=4, context_means=True,
                          genre_input=2, piece_genre=weight, piece_song=song,
-                         piece_pace=song)  # fmt: skip
+                         piece_pace=song, piece_next=song)  # fmt: skip
         torch.manual_seed(0)
         runs[song] = train_model(seqs[:3], seqs[3:], mc, tiny_train(epochs=3, **off), DWM23,
                                  progress=False)  # fmt: skip
     a, b = runs[0.0].model.state_dict(), runs[1.5].model.state_dict()
     assert set(b) - set(a) == {"piece_genre", "piece_song", "song_context", "piece_speed",
-                               "pace_weights", "pace_ref"}  # fmt: skip
+                               "pace_weights", "pace_ref", "piece_next"}  # fmt: skip
     for k in a:  # the priors act in the live step only: training gives the same weights
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
     res = runs[1.5]
@@ -550,6 +612,10 @@ def test_piece_training_stores_the_prior_tables_and_the_priors_leave_training_al
     assert float(b["pace_ref"][0]) == pytest.approx(ref, rel=1e-6)  # the training dances' pace
     np.testing.assert_array_equal(b["piece_speed"].numpy(),
                                   piece_speeds(b["piece_book"].numpy(), 1, pw))  # fmt: skip
+    poses, masks = [d.poses.numpy() for d in prepared], [d.mask.numpy() for d in prepared]
+    labels = window_pieces(b["piece_book"].numpy(), 1, poses, masks)
+    np.testing.assert_array_equal(b["piece_next"].numpy(),
+                                  piece_transitions(labels, masks, 4, 6))  # fmt: skip
     path = save_checkpoint(tmp_path / "g.pt", res.model, skeleton=DWM23,
                            feature_config=FeatureConfig(), norm=res.norm, rig=res.rig)  # fmt: skip
     d = Dancer(load_checkpoint(path, reader="numpy"))

@@ -78,6 +78,11 @@ class ModelConfig:
     #   lowered by this times the excess times the piece's centred log speed (the piece_speed
     #   buffer): slower pieces after a fast run, faster after a slow one. In the live step only,
     #   as piece_genre
+    piece_next: float = 0.0  # with pieces, > 0: a transition prior. At a draw, each piece's
+    #   logit is raised by this times how often it follows the piece being danced in the
+    #   training dances (log p(next | piece) - log p(next) over windows a piece apart: the
+    #   piece_next buffer), so that a stream goes on as the real dances go on. In the live step
+    #   only, as piece_genre
     piece_pace_tau: float = 50.0  # frames: the time constant of the pace's average
     piece_pace_band: float = 0.3  # the log ratio of the pace to the data's it lets be
 
@@ -109,12 +114,14 @@ class ModelConfig:
             or self.piece_songs < 0
             or min(self.piece_fade, self.piece_match, self.piece_velocity) < 0
             or min(self.piece_genre, self.piece_song, self.piece_pace, self.piece_pace_band) < 0
+            or self.piece_next < 0
             or not (self.piece_pace_tau >= 1)
             or not (self.piece_temperature > 0)
         ):
             raise ValueError(
                 "pieces, piece_fade, piece_match, piece_velocity, piece_genre, piece_song, "
-                "piece_songs, piece_pace and piece_pace_band must not be negative, piece_length "
+                "piece_songs, piece_pace, piece_pace_band and piece_next must not be negative, "
+                "piece_length "
                 "and piece_pace_tau must be at least 1, and piece_temperature above 0"
             )
         if self.pieces and (
@@ -132,6 +139,8 @@ class ModelConfig:
             raise ValueError("piece_song needs a piece head (pieces) and genre_input")
         if self.piece_pace and not self.pieces:
             raise ValueError("piece_pace needs a piece head (pieces)")
+        if self.piece_next and not self.pieces:
+            raise ValueError("piece_next needs a piece head (pieces)")
         if self.arch == "cnn" and self.lookback - self.cnn_layers * (self.kernel - 1) < 1:
             raise ValueError(
                 f"lookback {self.lookback} is too short for {self.cnn_layers} convolutions "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import os
 import sys
 from typing import TYPE_CHECKING
@@ -125,6 +126,7 @@ class Dancer:
         """
         if seed is not None:
             self._seed = int(seed)
+        self._stream = getattr(self, "_stream", 0) + 1  # which stream a snapshot is of
         if self._model is not None:
             import torch
 
@@ -145,6 +147,23 @@ class Dancer:
             else None
         )
         self.root_state = RootState()
+
+    def snapshot(self) -> tuple:
+        """A copy of the stream's model state (the network's state, its draws and music context;
+        not the root's heading and position), for ``restore``."""
+        return self._stream, copy.deepcopy((self.state, self._draws, self._context))
+
+    def restore(self, snap: tuple) -> None:
+        """Go back to a ``snapshot`` of this stream: the frames stepped since leave no trace in
+        the model, its draws or its music context. The root goes on from where it is, and the
+        temperature set now is kept. After a ``reset`` since the snapshot, nothing changes (the
+        new stream is not taken back to the old one's state)."""
+        stream, state = snap
+        if stream != self._stream:
+            return
+        self.state, self._draws, self._context = copy.deepcopy(state)
+        if isinstance(self.state, FastState):
+            self.state.temperature[0] = self._temperature
 
     def _normalise(self, f: np.ndarray) -> np.ndarray:
         """Raw features (..., F) -> the model's normalised input, float32."""

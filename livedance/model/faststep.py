@@ -78,6 +78,8 @@ def weight_shapes(cfg: ModelConfig) -> dict[str, tuple[int, ...]]:
             shapes.update(song_context=(cfg.piece_songs, cfg.context_dim))
         if cfg.piece_pace:
             shapes.update(piece_speed=(cfg.pieces,), pace_weights=(3, P), pace_ref=(1,))
+        if cfg.piece_next:
+            shapes.update(piece_next=(cfg.pieces, cfg.pieces))
     if cfg.genres:
         shapes.update({"genre_head.weight": (cfg.genres, H), "genre_head.bias": (cfg.genres,)})
     return shapes
@@ -126,7 +128,8 @@ class FastState:
         self.temperature = np.ones(1, np.float32)  # sampling temperature (mixture head)
         self.rng = np.array([stream_key(0), 0], np.uint64)  # stream key, frames drawn
         self.zs = np.zeros(fs.P + 1)  # the draws, smoothed across frames (sampling.Draws)
-        self.piece = np.zeros(2, np.int64)  # a piece head: the piece danced, the frame of it next
+        self.piece = np.array([-1, 0], np.int64)  # a piece head: the piece danced (-1: none
+        #   yet), the frame of it next
         self.piece_off = np.zeros(P, np.float32)  # ... and the join offset
         self.piece_vel = np.zeros(P, np.float32)  # ... and the last frame-to-frame change
         self.pace = fs.pace_ref.copy()  # ... and the pace prior's average pace: the data's
@@ -211,6 +214,10 @@ class FastStep:
         )
         self.song_context = (  # (S, C): how each training song sounds
             _f32(w("song_context")) if cfg.piece_song else np.zeros((0, 0), np.float32)
+        )
+        self.piece_next_w = float(cfg.piece_next)
+        self.piece_next = (  # (Q, Q): how often each piece follows each
+            _f32(w("piece_next")) if cfg.piece_next else np.zeros((0, 0), np.float32)
         )
         pace = bool(cfg.piece_pace)
         self.piece_pace_w = float(cfg.piece_pace)
@@ -326,6 +333,8 @@ class FastStep:
             self.pace_band,
             self.pace_a,
             st.pace,
+            self.piece_next,
+            self.piece_next_w,
         )
         return out
 

@@ -343,6 +343,8 @@ def run_frames(
     pace_band,
     pace_a,
     pace,
+    pnext,
+    piece_next_w,
 ):
     """Steps ``frames`` (T, F) through the network, poses into ``out`` (T, P); state in place.
 
@@ -432,6 +434,11 @@ def run_frames(
                 wo = np.float32(piece_pace_w) * (over if lr > 0 else -over)
                 for i in range(Q):
                     yr[i] += -wo * pspeed[i]
+            if piece_next_w > 0.0 and pst[1] == 0 and pst[0] >= 0:  # the transition prior
+                wn = np.float32(piece_next_w)
+                cur = pst[0] // members
+                for i in range(Q):
+                    yr[i] += pnext[cur, i] * wn
             _play(yr, Q, members, book, pfade, pjoin, pst, poff, pvel, piece_vel_w, tp,
                   piece_match, u, prev)  # fmt: skip
             if piece_pace_w > 0.0:  # the average pace, with this frame's change

@@ -222,6 +222,8 @@ class DanceModel(nn.Module):
                     S, C = cfg.piece_songs, cfg.context_dim
                     self.register_buffer("piece_song", torch.zeros(cfg.pieces, S))
                     self.register_buffer("song_context", torch.zeros(S, C))
+                if cfg.piece_next:  # how often each piece follows each (set by training)
+                    self.register_buffer("piece_next", torch.zeros(cfg.pieces, cfg.pieces))
                 if cfg.piece_pace:  # each piece's pace, what a pace is measured with, the data's
                     self.register_buffer("piece_speed", torch.zeros(cfg.pieces))
                     self.register_buffer("pace_weights", torch.zeros(3, cfg.pose_dim))
@@ -254,7 +256,7 @@ class DanceModel(nn.Module):
             if cfg.arch != "lstm":
                 st["window"] = torch.zeros(batch, cfg.lookback, cfg.hidden, device=dev)
             if cfg.pieces:  # the piece being danced, the frame of it next, the join offset
-                st["piece"] = torch.zeros(batch, dtype=torch.long, device=dev)
+                st["piece"] = torch.full((batch,), -1, dtype=torch.long, device=dev)  # none yet
                 st["piece_at"] = torch.zeros(batch, dtype=torch.long, device=dev)
                 st["piece_off"] = torch.zeros(batch, cfg.pose_dim, device=dev)
                 st["piece_vel"] = torch.zeros(batch, cfg.pose_dim, device=dev)  # last change
@@ -406,6 +408,14 @@ class DanceModel(nn.Module):
         training song that sounds nearest (``nearest_song``), as the compiled step."""
         table = self.piece_song[:, self.nearest_song(music)].T  # (B, Q)
         return table * torch.tensor(self.config.piece_song, dtype=table.dtype)
+
+    def _next_bias(self, piece: Tensor) -> Tensor:
+        """(B, Q) float32: ``piece_next`` times the row of the ``piece_next`` table of the piece
+        (cluster) each row dances (``piece`` (B,): its codebook row, -1 before the first draw,
+        which has no prior), as the compiled step."""
+        row = self.piece_next[torch.clamp(piece, min=0) // self.config.piece_members]  # (B, Q)
+        w = torch.tensor(self.config.piece_next, dtype=row.dtype)
+        return torch.where((piece >= 0).unsqueeze(1), row * w, torch.zeros_like(row))
 
     def _pace_bias(self, pace: Tensor) -> Tensor:
         """(B, Q) float32: the pace prior at a draw, from the stream's average pace (B,): minus
@@ -639,6 +649,8 @@ class DanceModel(nn.Module):
                 y = y + self._song_bias(music)
             if self.config.piece_pace:  # the pace prior (live only): against long fast/slow runs
                 y = y + self._pace_bias(old["pace"])
+            if self.config.piece_next:  # the transition prior (live only): as the dances go on
+                y = y + self._next_bias(old["piece"])
             y = self._play(y, prev, old, state, temperature, u)
             if self.config.piece_pace:
                 state["pace"] = self._pace(old["pace"], state["piece_vel"], state["prev"])

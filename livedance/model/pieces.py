@@ -38,17 +38,27 @@ def join_mask(channels: list[str]) -> np.ndarray:
     return np.array([0.0 if c in JOIN_FREE else 1.0 for c in channels], np.float32)
 
 
+def window_starts(mask: np.ndarray, length: int) -> np.ndarray:
+    """(N,) int64: the first frame of every fully known window of ``length + 1`` frames of one
+    sequence's ``mask`` (T, P), in order (``piece_windows`` takes these windows)."""
+    W = length + 1
+    m = np.asarray(mask, bool)
+    if len(m) < W:
+        return np.zeros(0, np.int64)
+    known = m.all(axis=1).astype(np.int64)
+    run = np.convolve(known, np.ones(W, np.int64), mode="valid")  # known frames per window
+    return np.flatnonzero(run == W).astype(np.int64)
+
+
 def piece_windows(poses: list[np.ndarray], masks: list[np.ndarray], length: int) -> np.ndarray:
     """Every fully known window of ``length + 1`` frames of every sequence: (N, length + 1, P)."""
     W = length + 1
     out = []
     for p, m in zip(poses, masks):
-        p, m = np.asarray(p, np.float32), np.asarray(m, bool)
-        if len(p) < W:
+        p = np.asarray(p, np.float32)
+        starts = window_starts(m, length)
+        if not len(starts):
             continue
-        known = m.all(axis=1).astype(np.int64)
-        run = np.convolve(known, np.ones(W, np.int64), mode="valid")  # known frames per window
-        starts = np.flatnonzero(run == W)
         out.append(p[starts[:, None] + np.arange(W)])
     if not out or not sum(len(o) for o in out):
         raise ValueError(f"no fully known window of {W} frames to build motion pieces from")
@@ -187,6 +197,34 @@ def piece_genres(
     return (np.log(p_qg) - np.log(p_q)[:, None]).astype(np.float32)
 
 
+def piece_transitions(
+    pieces: list[np.ndarray],
+    masks: list[np.ndarray],
+    length: int,
+    n_pieces: int,
+    alpha: float = 1.0,
+) -> np.ndarray:
+    """How often each piece follows each other in the dances, (Q, Q) float32: row q is log
+    p(next piece | piece q) - log p(next piece), over every pair of fully known windows of a
+    sequence ``length`` frames apart (the piece a stream dances next), with ``alpha`` added to
+    every count. ``pieces`` are ``window_pieces`` of the sequences whose ``masks`` these are (one
+    label per window of ``window_starts``). The transition prior of ``ModelConfig.piece_next``
+    adds the row of the piece being danced."""
+    Q = n_pieces
+    counts = np.zeros((Q, Q), np.float64)
+    for q, m in zip(pieces, masks):
+        starts = window_starts(m, length)
+        if len(starts) != len(q):
+            raise ValueError(f"{len(q)} piece labels for {len(starts)} windows")
+        at = np.searchsorted(starts, starts + length)  # the window a piece later, if known
+        ok = at < len(starts)
+        ok[ok] = starts[at[ok]] == starts[ok] + length
+        np.add.at(counts, (q[ok], q[at[ok]]), 1.0)
+    p_next = (counts + alpha) / (counts.sum(1, keepdims=True) + alpha * Q)
+    p_q = (counts.sum(0) + alpha) / (counts.sum() + alpha * Q)
+    return (np.log(p_next) - np.log(p_q)[None]).astype(np.float32)
+
+
 def pace_weights(channels: list[str], pose_mean: np.ndarray, pose_std: np.ndarray) -> np.ndarray:
     """(3, P) float32: how ``pace_speed`` reads a normalised frame and its change from the frame
     before, so that the pace follows the joints' speed in the world (m a frame, over the whole
@@ -257,6 +295,8 @@ __all__ = [
     "pace_speed",
     "piece_genres",
     "piece_speeds",
+    "piece_transitions",
     "piece_windows",
     "window_pieces",
+    "window_starts",
 ]

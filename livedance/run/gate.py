@@ -10,10 +10,12 @@ usually sits between -30 and -10 dBFS, a quiet room through a microphone below -
   minus ``HYSTERESIS_DB`` for ``CLOSE_HOLD_S`` (a pause between two phrases does not stop the
   dance).
 - The model runs while the gate closes and opens; only what leaves it is eased. At rest
-  (closed, fully eased) it pauses (``model_idle``): the silence never enters its state or its slow
-  music context, so when the music returns it dances on from where the music left it, at its
-  dancing speed at once (a model that listened to seconds of silence would first have to hear its
-  way back into the song). Closing takes ``CLOSE_EASE_S`` (1 s): the pose goes from the dance to the pose the
+  (closed, fully eased) it pauses (``model_idle``), and its state goes back to what it was before
+  the first quiet frame (``silence_begins``; ``Dancer.snapshot`` and ``restore``). So the silence
+  never enters its state, its draws or its slow music context: when the music returns it dances
+  on from where the music left it, as if the silence had been cut out of the song (a model that
+  listened to seconds of silence would first have to hear its way back into the song, and a
+  piece model would go on from the pieces it drew in the silence). Closing takes ``CLOSE_EASE_S`` (1 s): the pose goes from the dance to the pose the
   dancer had when the gate closed, with a smoothstep, and the travel on the floor slows to a
   stop. At rest the held pose sways: the body above the feet shifts ``SWAY_M`` sideways at
   ``SWAY_HZ`` (feet still, mean joint speed about 0.02 m/s). Opening takes ``OPEN_EASE_S``
@@ -106,6 +108,14 @@ class Gate:
             not self.open
             and self.weight <= 0.0
             and (level_db(feat[self.level_index]) <= self.threshold_db)
+        )
+
+    def silence_begins(self, feat: np.ndarray) -> bool:
+        """Whether this frame is the first quiet one after the music (the gate would count it
+        towards closing): the session keeps the model's state from before it, and goes back to
+        it when the gate comes to rest (``PoseChain``)."""
+        return self._below == 0 and level_db(feat[self.level_index]) < (
+            self.threshold_db - HYSTERESIS_DB
         )
 
     def _update_state(self, db: float) -> None:

@@ -108,22 +108,34 @@ class AudioOut:
 class PoseChain:
     """One frame from features to the pose that leaves the session: ``Dancer.step``, then the
     hooks in order. While a hook with ``model_idle(feat)`` says so (the gate at rest), the model
-    does not step and the hooks get its last pose again. ``__call__(k, feat) -> (joints, root,
-    seconds the model step took)``."""
+    does not step and the hooks get its last pose again; where the dancer can (``snapshot`` and
+    ``restore``), its model state goes back, at the first such frame, to the state before the
+    frame a hook's ``silence_begins(feat)`` named, so that the silence leaves no trace in it.
+    ``__call__(k, feat) -> (joints, root, seconds the model step took)``."""
 
     def __init__(self, dancer, hooks: Sequence) -> None:
         self.dancer = dancer
         self.hooks = list(hooks)
         self._idlers = [h for h in self.hooks if hasattr(h, "model_idle")]
         self._model_out: tuple | None = None
+        self._before_silence: tuple | None = None  # the dancer's snapshot, where it has one
+        snapshots = hasattr(dancer, "snapshot") and hasattr(dancer, "restore")
+        self._silences = [h for h in self._idlers if snapshots and hasattr(h, "silence_begins")]
         self.idle_frames = 0  # frames the model rested
+        self.restored = 0  # times the model went back to its state before a silence
 
     def __call__(self, k: int, feat: np.ndarray):
         step = 0.0
         if self._model_out is not None and any(h.model_idle(feat) for h in self._idlers):
             joints, root = self._model_out
             self.idle_frames += 1
+            if self._before_silence is not None:  # at rest: the silence leaves no trace
+                self.dancer.restore(self._before_silence)
+                self._before_silence = None
+                self.restored += 1
         else:
+            if any(h.silence_begins(feat) for h in self._silences):
+                self._before_silence = self.dancer.snapshot()
             t0 = time.perf_counter()
             joints, root = self.dancer.step(feat)
             step = time.perf_counter() - t0

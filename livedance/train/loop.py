@@ -60,6 +60,7 @@ from livedance.model.pieces import (
     pace_weights,
     piece_genres,
     piece_speeds,
+    piece_transitions,
     window_pieces,
 )
 from livedance.model.poses import encode_poses, pose_channel_names
@@ -658,7 +659,7 @@ def train_model(
                 join = join_mask(pose_channel_names(skeleton))
                 model.piece_join.copy_(torch.from_numpy(join))
             Q = model_config.pieces
-            if model_config.piece_genre or model_config.piece_song:  # each window's piece
+            if model_config.piece_genre or model_config.piece_song or model_config.piece_next:
                 labels = window_pieces(book, model_config.piece_members, poses, masks)
             if model_config.piece_genre:  # how typical each piece is of each genre (the prior)
                 genres = [names.index(d.genre) for d in tr]
@@ -667,6 +668,9 @@ def train_model(
             if model_config.piece_song:  # ... and of each training song (the song prior)
                 table = piece_genres(labels, [*range(len(tr))], len(tr), Q)
                 model.piece_song.copy_(torch.from_numpy(table))
+            if model_config.piece_next:  # how often each piece follows each (the transitions)
+                L = model_config.piece_length
+                model.piece_next.copy_(torch.from_numpy(piece_transitions(labels, masks, L, Q)))
             if model_config.piece_pace:  # each piece's pace and the dances' (the pace prior)
                 pw = pace_weights(pose_channel_names(skeleton), norm.pose_mean, norm.pose_std)
                 speeds = piece_speeds(book, model_config.piece_members, pw)
