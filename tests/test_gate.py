@@ -69,8 +69,10 @@ def _check_rest_and_return(world, silence_at: float, music_at: float) -> float:
     rest = (t >= silence_at + 2.0) & (t < music_at)
     assert rest.any() and mean[rest].max() < 0.1, mean[rest].max()
     back = (t >= music_at + 1.0) & (t < music_at + 2.0)
-    # no jump: while the gate eases, no joint moves further in a frame than while dancing
-    closing = (t > silence_at) & (t < silence_at + CLOSE_HOLD_S + CLOSE_EASE_S + 0.2)
+    # no jump: while the gate eases, no joint moves further in a frame than while dancing (the
+    # ease begins CLOSE_HOLD_S into the silence: until then the gate is open and the pose is the
+    # dance's own, which may make its fastest move there as anywhere)
+    closing = (t > silence_at + CLOSE_HOLD_S) & (t < silence_at + CLOSE_HOLD_S + CLOSE_EASE_S + 0.2)
     opening = (t > music_at) & (t < music_at + OPEN_EASE_S + 0.2)
     dance_steps = step[(t > 2.0) & (t < silence_at)]
     assert step[closing | opening].max() <= 1.25 * dance_steps.max()
