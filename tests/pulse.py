@@ -158,8 +158,19 @@ class VirtualMic:
     def close(self) -> None:
         self.stop_playing()
         self._run("pulseaudio", "--kill")  # the daemon of this runtime directory only
+        # --kill only signals the daemon: it may still be writing its runtime directory
+        deadline = time.monotonic() + 5
+        while self._run("pulseaudio", "--check").returncode == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
         if self._tmp is not None:
-            self._tmp.cleanup()
+            for _ in range(50):  # and the last files it writes as it exits may come after that
+                try:
+                    self._tmp.cleanup()
+                    break
+                except OSError:
+                    time.sleep(0.1)
+            else:
+                self._tmp.cleanup()
 
     def __enter__(self) -> VirtualMic:
         return self.start()
