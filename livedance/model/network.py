@@ -274,8 +274,12 @@ class DanceModel(nn.Module):
 
     # ---- one frame ---------------------------------------------------------------------
 
-    def _step(self, music: Tensor, prev: Tensor, st: State) -> tuple[Tensor, State]:
-        """music (B, F + C), previous pose (B, P), state -> pose (B, P), new state.
+    def _step(
+        self, music: Tensor, prev: Tensor, st: State, genre_p: Tensor | None = None
+    ) -> tuple[Tensor, State]:
+        """music (B, F + C), previous pose (B, P), state -> pose (B, P), new state. With
+        ``genre_input``, ``genre_p`` is the genre estimator's output for ``music`` where the
+        caller has it already (``_genre_p``).
 
         With a mixture head the output is the head's (B, K + 2 K P) parameters instead and the
         caller samples the pose (``_sample``) and stores it as ``prev``; with a piece head the
@@ -283,7 +287,8 @@ class DanceModel(nn.Module):
         """
         cfg = self.config
         if cfg.genre_input:
-            genre_p = self._genre_p(music)  # (B, G)
+            if genre_p is None:
+                genre_p = self._genre_p(music)  # (B, G)
             music = torch.cat([music, genre_p], dim=1)  # (B, F+C+G)
         x = torch.cat([music, prev], dim=1)  # (B, F+C+G+P)
         new: State = {}
@@ -640,11 +645,12 @@ class DanceModel(nn.Module):
         single = feature_frame.dim() == 1
         music = feature_frame.unsqueeze(0) if single else feature_frame
         prev, old = state["prev"], state
-        y, state = self._step(music, prev, state)
+        genre_p = self._genre_p(music) if self.config.genre_input else None
+        y, state = self._step(music, prev, state, genre_p)
         if self.config.pieces:
             u = draws[0] if draws is not None else None
             if self.config.piece_genre:  # the genre prior (live only): pieces of the music's genre
-                y = y + self._genre_bias(self._genre_p(music))
+                y = y + self._genre_bias(genre_p)
             if self.config.piece_song:  # the song prior (live only): of the nearest-sounding song
                 y = y + self._song_bias(music)
             if self.config.piece_pace:  # the pace prior (live only): against long fast/slow runs
