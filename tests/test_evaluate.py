@@ -346,3 +346,20 @@ def test_sampling_section_replaces_only_its_part(tmp_path: Path) -> None:
     text = md.read_text()
     assert text.startswith("# Results\n\nbefore\n") and "second" in text and "first" not in text
     assert text.count(START) == 1
+
+
+def test_diversity_ratio_and_what_the_music_genre_estimator_hears(songs) -> None:
+    import re
+
+    from livedance.eval.sampled import _diversity_ratio, music_genre_lines
+    from livedance.model import DETERMINISTIC_MODEL, SAMPLING_MODEL
+    from livedance.model.dancer import load_dancer
+
+    test, ref = songs
+    assert _diversity_ratio([s.poses for s in test], test, ref, FPS) == pytest.approx(1.0)
+    assert _diversity_ratio([test[0].poses] * len(test), test, ref, FPS) == 0.0
+    (line,) = music_genre_lines(load_dancer(SAMPLING_MODEL), test)
+    heard = re.findall(r"(test_\d) ([CRTW]) \((\d+)%\)", line)
+    assert [h[0] for h in heard] == [s.name for s in test]
+    assert all(0 < int(h[2]) <= 100 for h in heard)
+    assert music_genre_lines(load_dancer(DETERMINISTIC_MODEL), test) == []

@@ -212,3 +212,24 @@ def test_feedback_noise_sampling_fast_equals_torch_and_output_is_clean(rho: floa
     plain = FastStep(_model(context=2)).run(feats, FastStep(_model(context=2)).init_state())
     np.testing.assert_allclose(fs.run(feats, cold), plain, rtol=1e-5, atol=1e-5)
     assert np.abs(out - plain).mean() > 1e-3  # the noise on the feedback changes the dance
+
+
+def test_music_genre_is_what_the_step_reads(tmp_path: Path) -> None:
+    path = tiny_checkpoint(tmp_path / "m.pt", model_args=SAMPLING)
+    ck = torch.load(path, weights_only=False)
+    gen = torch.Generator().manual_seed(1)
+    for name in ("genre_w", "genre_b", "genre_mean"):  # an estimator that does something
+        ck["state_dict"][name].normal_(generator=gen)
+    torch.save(ck, path)
+    d = load_dancer(path, fast=False)
+    read = []
+    step = d.model._genre_p
+    d.model._genre_p = lambda music: read.append(step(music)) or read[-1]
+    feats = _feats(70) * 5
+    heard = d.music_genre(feats)
+    d.generate(feats, seed=0)
+    assert heard.shape == (70, 2) and heard.dtype == np.float32
+    np.testing.assert_allclose(heard, torch.cat(read).numpy(), rtol=1e-5, atol=1e-6)
+    assert heard[:, 0].std() > 0.01  # the reading changes with the music
+    with pytest.raises(ValueError, match="genre_input"):
+        load_dancer(tiny_checkpoint(tmp_path / "n.pt")).music_genre(feats)

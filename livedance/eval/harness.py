@@ -146,8 +146,7 @@ def evaluate_dances(
     enough = len(gen_k) >= 2 and len(ref_k) >= 2  # a Gaussian needs two windows
     row["FID_k"] = metrics.frechet_distance(gen_k, ref_k) if enough else float("nan")
     row["FID_g"] = metrics.frechet_distance(gen_g, ref_g) if enough else float("nan")
-    per_seq = metrics.normalise_like(reference.kinetic, *[k.mean(0, keepdims=True) for k in kin])
-    row["diversity"] = metrics.diversity(np.concatenate(per_seq[1:]))
+    row["diversity"] = song_diversity(kin, reference)
     row["speed m/s"] = float(np.mean(speed))
     row["freeze"] = float(np.mean(freeze))
     row["bone err"] = float(np.mean(bone))
@@ -155,6 +154,16 @@ def evaluate_dances(
     if learned:
         row["learned score"] = float(np.mean(learned))
     return row
+
+
+def song_diversity(kinetic: Sequence[np.ndarray], reference: Reference) -> float:
+    """How much different songs' dances differ: the mean distance between the dances' mean
+    kinetic features (``kinetic[i]``: the windows of dance i, ``metrics.kinetic_features``),
+    standardised by the train split's kinetic windows."""
+    per_seq = metrics.normalise_like(
+        reference.kinetic, *[k.mean(0, keepdims=True) for k in kinetic]
+    )
+    return metrics.diversity(np.concatenate(per_seq[1:]))
 
 
 def evaluate_methods(

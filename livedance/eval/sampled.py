@@ -9,7 +9,10 @@ the file as it is; it needs no retraining. It measures what issue 11 asks for:
   few temperatures, with the real dances and the wrong-song control;
 - genre from motion (``livedance.eval.genre``) on the validation and test songs, and the delay
   of a genre switch in one stream of two songs;
-- the distance between two seeds' dances of the same song;
+- the distance between two seeds' dances of the same song, and how much the validation songs'
+  dances differ (a second split of the same make-up as the test split's);
+- what the model's music genre estimator hears in each held-out song (the genre it feeds the
+  network and the genre prior);
 - two figures: joint speed with the beats, and skeleton frames, for a cha-cha, a rumba and a
   waltz of the test split, generated against real.
 """
@@ -24,9 +27,11 @@ import numpy as np
 from livedance.atomic import atomic_path
 from livedance.errors import OutputError
 from livedance.eval import harness as ev
+from livedance.eval import metrics
 from livedance.eval.genre import genre_lines, genre_report
 from livedance.eval.plots import plot_beats_by_song, plot_skeletons_by_song
 from livedance.eval.report import FIELD_COLUMNS, GROUND_TRUTH, MODEL, WRONG_SONG, markdown_table
+from livedance.model.sampling import CONTEXT_WARMUP
 
 START = "<!-- sampling-section: start (livedance eval --sampling-section) -->"
 END = "<!-- sampling-section: end -->"
@@ -34,7 +39,9 @@ TEMPERATURES = (1.0, 2.0, 0.0)
 GENRE_NAMES = {"C": "cha-cha", "R": "rumba", "T": "tango", "W": "waltz"}
 
 
-def _targets(m: dict, t: dict, wrong: dict, seed_dist: float, g: dict) -> list[list[str]]:
+def _targets(
+    m: dict, t: dict, wrong: dict, seed_dist: float, g: dict, val_div: float
+) -> list[list[str]]:
     def ok(flag: bool) -> str:
         return "met" if flag else "not met"
 
@@ -50,7 +57,8 @@ def _targets(m: dict, t: dict, wrong: dict, seed_dist: float, g: dict) -> list[l
         ["FID_g", f"{m['FID_g']:.1f} (real {t['FID_g']:.1f})", "reported", ""],
         ["mean joint speed / real", f"{speed:.2f}x", "0.85x-1.15x", ok(0.85 <= speed <= 1.15)],
         ["jerk / real", f"{jerk:.2f}x", "0.5x-2x", ok(0.5 <= jerk <= 2)],
-        ["songs differ (diversity / real)", f"{div:.2f}x", "at least 1x", ok(div >= 1)],
+        ["songs differ (diversity / real)", f"{div:.2f}x (the validation songs: {val_div:.2f}x)",
+         "at least 1x", ok(div >= 1)],
         ["the same song, seeds 0 and 1 (kinetic distance)", f"{seed_dist:.2f}",
          "two different dances (> 0)", ok(seed_dist > 0)],
         ["scoreRatio a=0.5", f"{m['ratio a=0.5']:.3f} (wrong song {wrong['ratio a=0.5']:.3f})",
@@ -64,6 +72,34 @@ def _targets(m: dict, t: dict, wrong: dict, seed_dist: float, g: dict) -> list[l
         ["genre switch delay", ", ".join(f"{d:.0f} s" for d in delays), "within 10 s",
          ok(bool(delays) and max(delays) <= 10)],
     ]  # fmt: skip
+
+
+def _diversity_ratio(dances: list, seqs: list, reference, fps: float) -> float:
+    """How much the songs' generated dances differ against how much their real dances do."""
+    kin = [metrics.kinetic_features(d, fps) for d in dances]
+    real = [metrics.kinetic_features(s.poses, fps) for s in seqs]
+    return ev.song_diversity(kin, reference) / ev.song_diversity(real, reference)
+
+
+def music_genre_lines(dancer, seqs: list) -> list[str]:
+    """What the model's music genre estimator hears in each song (``Dancer.music_genre``): the
+    genre it names most over the frames after the first ``CONTEXT_WARMUP`` (its averages warm
+    up), with the share of those frames; none for a model without one."""
+    codes = (dancer.checkpoint.training or {}).get("genres")
+    if not dancer.config.genre_input or not codes:
+        return []
+    heard = []
+    for s in seqs:
+        p = dancer.music_genre(s.features)
+        p = p[CONTEXT_WARMUP:] if len(p) > CONTEXT_WARMUP else p[-1:]
+        counts = np.bincount(p.argmax(1), minlength=len(codes))
+        k = int(counts.argmax())
+        heard.append(f"{s.name} {codes[k]} ({counts[k] / len(p):.0%})")
+    return [
+        "- what the model's music genre estimator hears (trained on the train split's songs; "
+        "it feeds the network and the genre prior): the genre it names most over each song's "
+        "frames after the first 10 s, with their share: " + ", ".join(heard)
+    ]
 
 
 def sampling_section(
@@ -118,6 +154,8 @@ def sampling_section(
         return dancer.generate(f, seed=k)[0]
 
     seed_dist = ev.seed_distance(generate, test, reference) if dancer.samples else 0.0
+    val = held[len(test) :]
+    val_div = _diversity_ratio([generate(s.features) for s in val], val, reference, fps)
     log("genre measurements")
     g = genre_report(split.train, held, generate, loso=not clip)
     base_g = None
@@ -179,8 +217,8 @@ def sampling_section(
         "| measurement | result | target | |",
         "|---|---|---|---|",
     ]
-    lines += ["| " + " | ".join(r) + " |" for r in _targets(m, t, wrong, seed_dist, g)]
-    lines += ["", "### Genre", ""] + genre_lines(g)
+    lines += ["| " + " | ".join(r) + " |" for r in _targets(m, t, wrong, seed_dist, g, val_div)]
+    lines += ["", "### Genre", ""] + genre_lines(g) + music_genre_lines(dancer, held)
     if base_g is not None:
         lines += [
             "",

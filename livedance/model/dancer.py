@@ -16,7 +16,13 @@ from livedance.model.config import ModelConfig
 from livedance.model.faststep import FAST_ARCHS, FastState, FastStep
 from livedance.model.poses import RootState, decode_channels, decode_frame
 from livedance.model.rig import Rig
-from livedance.model.sampling import ContextState, Draws, context_indices
+from livedance.model.sampling import (
+    ContextState,
+    Draws,
+    context_indices,
+    genre_probabilities,
+    music_context,
+)
 from livedance.skeleton import Skeleton
 
 if TYPE_CHECKING:
@@ -164,6 +170,19 @@ class Dancer:
         self.state, self._draws, self._context = copy.deepcopy(state)
         if isinstance(self.state, FastState):
             self.state.temperature[0] = self._temperature
+
+    def music_genre(self, features: np.ndarray) -> np.ndarray:
+        """What the model's music genre estimator hears in raw features (T, F), frame by frame
+        from a fresh stream: (T, genre_input) float32 probabilities, in the order of the
+        training split's genres (sorted codes), as the network and the genre prior read them.
+        ValueError for a model without one (``genre_input`` 0)."""
+        cfg = self.config
+        if not cfg.genre_input:
+            raise ValueError("this model has no music genre estimator (genre_input is 0)")
+        x = self._normalise(self._check(features)).astype(np.float32)
+        ctx = music_context(x, self._ctx_channels, cfg.context, cfg.context_means)
+        w = self.checkpoint.weights
+        return genre_probabilities(ctx, w["genre_w"], w["genre_b"], w["genre_mean"], w["genre_std"])
 
     def _normalise(self, f: np.ndarray) -> np.ndarray:
         """Raw features (..., F) -> the model's normalised input, float32."""
