@@ -443,6 +443,22 @@ class DanceModel(nn.Module):
         speed = torch.sqrt((moved * moved).sum(1) + (step * step).sum(1))
         return a * pace + (1.0 - a) * speed
 
+    def _priors(self, y: Tensor, music: Tensor, genre_p: Tensor | None, old: State) -> Tensor:
+        """The logits (B, Q) of a draw with the priors of the live step added, in the compiled
+        step's order: the genre prior (pieces of the music's genre), the song prior (of the
+        nearest-sounding training song), the pace prior (against long fast or slow runs) and
+        the transition prior (as the dances go on)."""
+        cfg = self.config
+        if cfg.piece_genre:
+            y = y + self._genre_bias(genre_p)
+        if cfg.piece_song:
+            y = y + self._song_bias(music)
+        if cfg.piece_pace:
+            y = y + self._pace_bias(old["pace"])
+        if cfg.piece_next:
+            y = y + self._next_bias(old["piece"])
+        return y
+
     def _joined(self, x: Tensor) -> Tensor:
         """``x`` (..., P) on the channels a join offsets only (``piece_join``; with a linear fade
         every channel)."""
@@ -649,14 +665,8 @@ class DanceModel(nn.Module):
         y, state = self._step(music, prev, state, genre_p)
         if self.config.pieces:
             u = draws[0] if draws is not None else None
-            if self.config.piece_genre:  # the genre prior (live only): pieces of the music's genre
-                y = y + self._genre_bias(genre_p)
-            if self.config.piece_song:  # the song prior (live only): of the nearest-sounding song
-                y = y + self._song_bias(music)
-            if self.config.piece_pace:  # the pace prior (live only): against long fast/slow runs
-                y = y + self._pace_bias(old["pace"])
-            if self.config.piece_next:  # the transition prior (live only): as the dances go on
-                y = y + self._next_bias(old["piece"])
+            if bool((old["piece_at"] == 0).any()):  # a draw: the priors (live only) on the logits
+                y = self._priors(y, music, genre_p, old)
             y = self._play(y, prev, old, state, temperature, u)
             if self.config.piece_pace:
                 state["pace"] = self._pace(old["pace"], state["piece_vel"], state["prev"])
