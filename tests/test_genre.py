@@ -80,3 +80,8 @@ def test_genre_report_on_synthetic_songs() -> None:
     lines = genre.genre_lines(r)
     assert any("leave one sequence out" in x for x in lines) and any("switch" in x for x in lines)
     assert truth  # the real dances were not needed by the model
+    more = [seq("vC", "C", 30, 22), seq("vW", "W", 30, 23)]  # the chains of more songs too
+    r2 = genre.genre_report(train, held, still, loso=False, switch_also=more)
+    assert r2["switches"] == r["switches"]
+    assert [(s["from"], s["to"]) for s in r2["switches_also"]] == [("vC", "vW"), ("vW", "vC")]
+    assert sum("switch vC -> vW" in x for x in genre.genre_lines(r2)) == 1

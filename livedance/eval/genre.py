@@ -218,6 +218,7 @@ __all__ = [
     "loso_accuracy",
     "majority_share",
     "switch_delay",
+    "switch_report",
     "window_features",
     "windows",
 ]
@@ -245,6 +246,7 @@ def genre_report(
     generate,
     *,
     loso: bool = True,
+    switch_also: Sequence | None = None,
 ) -> dict:
     """Every genre measurement of one model: ``generate(features) -> joints`` on held-out songs.
 
@@ -253,6 +255,8 @@ def genre_report(
         held_out: songs never trained on (validation and test).
         generate: raw features (T, F) -> joints (T, J, D), from a fresh stream.
         loso: also the leave-one-sequence-out accuracy on the train split's real dances.
+        switch_also: more held-out songs whose chains are judged too (``switches_also``; the
+            chains of ``switches`` are of ``held_out``'s first songs).
     """
     sk, fps = train[0].skeleton, train[0].fps
     clf = fit([s.poses for s in train], [s.genre for s in train], sk, fps)
@@ -275,9 +279,18 @@ def genre_report(
         out["loso_wrong"] = [
             f"{s.name} as {lab}" for s, lab in zip(train, labels) if lab != s.genre
         ]
+    out["switches"] = switch_report(clf, held_out, generate, fps)
+    if switch_also is not None:
+        out["switches_also"] = switch_report(clf, switch_also, generate, fps)
+    return out
+
+
+def switch_report(clf: GenreClassifier, seqs: Sequence, generate, fps: float) -> list[dict]:
+    """The genre-switch delay of each chain of two of ``seqs`` (``switch_pairs``) danced as one
+    stream, and of their real dances chained: ``{"from", "to", "delay_s", "real_delay_s"}``."""
     switches = []
-    for i, j in switch_pairs(held_out):
-        a, b = held_out[i], held_out[j]
+    for i, j in switch_pairs(seqs):
+        a, b = seqs[i], seqs[j]
         poses = generate(np.concatenate([a.features, b.features]))
         delay, _, _ = switch_delay(clf, poses, len(a.features) / fps, b.genre)
         real_poses = np.concatenate([a.poses, b.poses])
@@ -285,8 +298,7 @@ def genre_report(
         switches.append(
             {"from": a.name, "to": b.name, "delay_s": delay, "real_delay_s": real_delay}
         )
-    out["switches"] = switches
-    return out
+    return switches
 
 
 def _names(labels: Sequence[str], truth: Sequence[str]) -> str:
@@ -314,7 +326,7 @@ def genre_lines(r: dict) -> list[str]:
         f"({_names(r['generated_labels'], r['truth'])}); always the majority genre: "
         f"{r['majority']:.3f}",
     ]
-    for sw in r["switches"]:
+    for sw in r["switches"] + r.get("switches_also", []):
         lines.append(
             f"- switch {sw['from']} -> {sw['to']} (one stream): the windowed classifier "
             f"follows after {sw['delay_s']:.0f} s (the real dances chained: "

@@ -50,6 +50,7 @@ def _targets(
     jerk = m["jerk m/s3"] / t["jerk m/s3"]
     div = m["diversity"] / t["diversity"]
     delays = [s["delay_s"] for s in g["switches"]]
+    also = [s["delay_s"] for s in g.get("switches_also", [])]
     held = [(a, b) for a, b in zip(g["generated_labels"], g["truth"]) if b != "T"]
     return [
         ["FID_k / real dances' FID_k", f"{fid:.1f}x ({m['FID_k']:.1f} vs {t['FID_k']:.1f})",
@@ -69,8 +70,10 @@ def _targets(
          f"(majority class {g['majority']:.3f})",
          "every cha-cha, rumba, waltz; above majority",
          ok(all(a == b for a, b in held) and g["generated_accuracy"] > g["majority"])],
-        ["genre switch delay", ", ".join(f"{d:.0f} s" for d in delays), "within 10 s",
-         ok(bool(delays) and max(delays) <= 10)],
+        ["genre switch delay", ", ".join(f"{d:.0f} s" for d in delays)
+         + (" (the validation songs: " + ", ".join(f"{d:.0f} s" for d in also) + ")"
+            if also else ""),
+         "within 10 s", ok(bool(delays) and max(delays) <= 10)],
     ]  # fmt: skip
 
 
@@ -157,7 +160,7 @@ def sampling_section(
     val = held[len(test) :]
     val_div = _diversity_ratio([generate(s.features) for s in val], val, reference, fps)
     log("genre measurements")
-    g = genre_report(split.train, held, generate, loso=not clip)
+    g = genre_report(split.train, held, generate, loso=not clip, switch_also=val)
     base_g = None
     if baseline is not None:
         base_g = genre_report(
