@@ -59,6 +59,8 @@ def test_empty_file_gives_defaults(tmp_path: Path) -> None:
         ("[train]\nval_fraction = 0.6\ntest_fraction = 0.5\n", "sum below 1"),
         ("model = 3\n", "model must be a table"),
         ("[train\n", "not valid TOML"),
+        ("[train]\ngenre_stretch = [0.8, -1.0]\n", "genre_stretch must be a list of positive"),
+        ('[train]\ngenre_stretch = "fast"\n', "genre_stretch must be a list of positive"),
     ],
 )
 def test_bad_configs_name_the_problem(tmp_path: Path, text: str, message: str) -> None:

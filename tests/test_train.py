@@ -661,3 +661,57 @@ def test_envelope_loss_asks_for_the_speed_to_swell_as_the_dance_does() -> None:
     known = torch.ones_like(both, dtype=torch.bool)
     known[1, 30, 5] = False
     assert loss(torch.cat([swing, even]), both, known).item() == pytest.approx(0.0, abs=1e-9)
+
+
+def test_stretch_features_plays_the_music_faster_or_slower() -> None:
+    from livedance.features import FeatureConfig
+    from livedance.train.augment import stretch_features
+
+    names = FeatureConfig().names
+    T, F = 240, len(names)
+    rms, beat, bpm = names.index("log_rms"), names.index("beat"), names.index("bpm")
+    mean, std = np.zeros(F), np.ones(F)
+    mean[bpm], std[bpm] = 110.0, 20.0
+    f = np.zeros((T, F), np.float32)
+    f[:, rms] = np.sin(2 * np.pi * np.arange(T) / 20)  # a swell every 20 frames
+    f[::12, beat] = 2.5  # a beat every 12 frames (normalised: 0 is no beat)
+    f[:, bpm] = (125.0 - 110.0) / 20.0  # 125 bpm
+    slow = stretch_features(f, 0.8, names, mean, std)
+    assert slow.shape == (300, F) and slow.dtype == np.float32
+    j = np.arange(280)
+    np.testing.assert_allclose(slow[j, rms], np.sin(2 * np.pi * j / 25), atol=0.02)  # every 25
+    beats = np.flatnonzero(slow[:, beat] > 0)
+    assert len(beats) == 20 and set(np.diff(beats)) == {15}  # each beat once, 15 frames apart
+    assert (slow[:, beat][slow[:, beat] <= 0] == 0).all()
+    np.testing.assert_allclose(slow[:, bpm] * 20.0 + 110.0, 100.0, rtol=1e-5)  # 0.8 x 125
+    fast = stretch_features(f, 1.25, names, mean, std)
+    assert fast.shape == (192, F) and len(np.flatnonzero(fast[:, beat] > 0)) == 20
+    np.testing.assert_array_equal(stretch_features(f, 1.0, names, mean, std), f)
+    with pytest.raises(ValueError, match="positive"):
+        stretch_features(f, 0.0, names, mean, std)
+
+
+def test_the_genre_estimator_also_hears_the_rarer_genres_at_other_tempi() -> None:
+    from livedance.train.loop import compute_norm, prepare, stretched_contexts
+
+    seqs = dwm_sequences(4)
+    seqs[1].genre = "C"
+    mc = ModelConfig(n_features=28, pose_dim=73, mixtures=2, context=3,
+                     genre_input=2, context_means=True, **TINY)  # fmt: skip
+    norm = compute_norm(seqs, DWM23)
+    data = prepare(seqs, norm, DWM23, mc.context, mc.context_means)
+    more = stretched_contexts(data, (0.8, 1.25), norm, mc)
+    assert [g for _, g in more] == ["C", "C"]  # the commonest genre (W) is not stretched
+    assert [len(c) for c, _ in more] == [75, 48] and all(
+        c.shape[1] == mc.context_dim for c, _ in more
+    )
+    assert stretched_contexts(data, (), norm, mc) == []
+    plain = train_model(seqs[:2], seqs[2:], mc, tiny_train(epochs=1), DWM23, progress=False)
+    cfg = tiny_train(epochs=1, genre_stretch=(0.8, 1.25))
+    res = train_model(seqs[:2], seqs[2:], mc, cfg, DWM23, progress=False)
+    assert not torch.equal(res.model.genre_w, plain.model.genre_w)  # the estimator heard more
+    for name, p in plain.model.named_parameters():  # and the network trains on the songs alone
+        assert p.shape == dict(res.model.named_parameters())[name].shape
+    with pytest.raises(ConfigError, match="genre_stretch needs model.genre_input"):
+        train_model(seqs[:2], seqs[2:], ModelConfig(n_features=28, pose_dim=73, **TINY), cfg,
+                    DWM23, progress=False)  # fmt: skip

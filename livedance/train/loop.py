@@ -72,6 +72,7 @@ from livedance.model.sampling import (
     song_contexts,
 )
 from livedance.skeleton import Skeleton
+from livedance.train.augment import stretch_features
 from livedance.train.config import POSE_TERM_WEIGHTS, RunConfig, TrainConfig
 from livedance.train.style import StyleCritic, autocorrelation, joint_speeds
 
@@ -573,6 +574,32 @@ def grounded(seqs: list) -> list:
     ]
 
 
+def stretched_contexts(
+    data: list[Prepared], rates: tuple[float, ...], norm: Normalisation, config: ModelConfig
+) -> list[tuple[np.ndarray, str]]:
+    """The music context (T, C) and genre of every tempo-stretched copy (``rates``) of the songs
+    of ``data`` whose genre is not the commonest (the most frames; ``train.augment``), for the
+    music genre estimator's fit (``TrainConfig.genre_stretch``)."""
+    if not rates:
+        return []
+    frames: dict[str, int] = {}
+    for d in data:
+        frames[d.genre] = frames.get(d.genre, 0) + len(d.features)
+    commonest = max(sorted(frames), key=lambda g: frames[g])
+    names = FeatureConfig().names
+    channels = context_indices(names)
+    F = config.n_features
+    out = []
+    for d in data:
+        if d.genre == commonest:
+            continue
+        f = d.features[:, :F].numpy()
+        for rate in rates:
+            x = stretch_features(f, rate, names, norm.feature_mean, norm.feature_std)
+            out.append((music_context(x, channels, config.context, config.context_means), d.genre))
+    return out
+
+
 def _check_piece_training(cfg: TrainConfig, model_config: ModelConfig) -> None:
     """A piece head learns by cross-entropy alone: the pose terms have no gradient through the
     pieces it dances, so they must be off; its chunks must be longer than a piece."""
@@ -626,14 +653,19 @@ def train_model(
             print(f"style critic: {fitted:.3f} of the training songs' windows named right")
     val_len = min(cfg.final_schedule()[0] * 4, max((len(d.poses) for d in va), default=0))
     val_chunks = fixed_chunks(va, val_len) if val_len >= 2 else None
+    if cfg.genre_stretch and not model_config.genre_input:
+        raise ConfigError("train.genre_stretch needs model.genre_input (a music genre estimator)")
     if model_config.piece_song:  # the song prior knows every training song
         model_config = dataclasses.replace(model_config, piece_songs=len(tr))
     model = DanceModel(model_config)
     if model_config.genre_input:  # the fixed music genre estimator, from the train songs only
         F, C = model_config.n_features, model_config.context_dim
+        contexts = [d.features[:, F : F + C].numpy() for d in tr]
+        labels = [names.index(d.genre) for d in tr]
+        more = stretched_contexts(tr, cfg.genre_stretch, norm, model_config)
         est = fit_genre_estimator(
-            [d.features[:, F : F + C].numpy() for d in tr],
-            [names.index(d.genre) for d in tr],
+            contexts + [c for c, _ in more],
+            labels + [names.index(g) for _, g in more],
             len(names),
         )
         with torch.no_grad():

@@ -1,0 +1,60 @@
+"""Tempo-stretched copies of a song's music features, for fitting the music genre estimator.
+
+The estimator (``sampling.fit_genre_estimator``) reads the genre from how the loudness and the
+onsets repeat over a few seconds (the music context's autocorrelations) and from the features'
+averages. Fit on a handful of songs of a genre, it learns that genre at their tempi only: the
+train split's two cha-chas both beat at 125 bpm, and a held-out cha-cha at 107 bpm sounds like a
+rumba to it. ``TrainConfig.genre_stretch`` fits it also on copies of the rarer genres' songs
+played faster or slower, made here from the features themselves: the frames are resampled in
+time (so every repeat comes sooner or later by the same factor), each onset and beat impulse
+is moved to its new frame (not smeared, none lost or doubled), and the tempo feature is scaled
+with the music. The timbre (the MFCCs) and the loudness stay as they were, as a dancer's music played a
+little faster would keep them. Only the estimator sees the copies; the network trains on the
+songs as they are.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+IMPULSES = ("onset", "beat")  # features that mark single frames: each moved to its new frame
+TEMPO = "bpm"  # the feature that is a tempo: scaled with the music
+
+
+def stretch_features(
+    features: np.ndarray,
+    rate: float,
+    names: Sequence[str],
+    mean: np.ndarray,
+    std: np.ndarray,
+) -> np.ndarray:
+    """Normalised features (T, F) of a song -> those of the song played ``rate`` times as fast,
+    (round(T / rate), F) float32. ``names`` are the features' names; ``mean`` and ``std`` the
+    normalisation (the tempo feature is scaled in its own units, then normalised again)."""
+    rate = float(rate)
+    if not (rate > 0 and np.isfinite(rate)):
+        raise ValueError(f"a tempo stretch must be a positive number, not {rate!r}")
+    f = np.asarray(features, dtype=np.float64)
+    T = len(f)
+    n = max(1, int(round(T / rate)))
+    src = np.minimum(np.arange(n) * rate, T - 1)  # where each new frame lies in the old song
+    frames = np.arange(T)
+    out = np.stack([np.interp(src, frames, f[:, k]) for k in range(f.shape[1])], axis=1)
+    names = list(names)
+    for name in IMPULSES:  # each impulse once, at its new time; the column's low value elsewhere
+        if name in names:
+            k = names.index(name)
+            low = f[:, k].min()
+            out[:, k] = low
+            on = np.flatnonzero(f[:, k] > low)
+            out[np.minimum(np.round(on / rate).astype(np.int64), n - 1), k] = f[on, k]
+    if TEMPO in names:
+        k = names.index(TEMPO)
+        m, s = float(mean[k]), float(std[k])
+        out[:, k] = ((out[:, k] * s + m) * rate - m) / s
+    return out.astype(np.float32)
+
+
+__all__ = ["IMPULSES", "TEMPO", "stretch_features"]
