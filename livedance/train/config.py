@@ -82,10 +82,12 @@ class TrainConfig:
     style_weight: float = 0.0  # weight of the genre critic's cross-entropy (``StyleCritic``)
     genre_balance: float = 0.0  # chunks per genre: 0 by frames, 1 every genre equally often
     genre_weight: float = 0.0  # weight of the auxiliary genre head's cross-entropy
-    genre_stretch: tuple[float, ...] = ()  # with model.genre_input: the music genre estimator
+    genre_stretch: list[float] = field(
+        default_factory=list
+    )  # with model.genre_input: the music genre estimator
     #   is also fit on the songs of every genre but the commonest, played this many times as
     #   fast (``train.augment``: tempo-stretched features; the network trains on the songs as
-    #   they are); (): on the training songs alone
+    #   they are); []: on the training songs alone
     grad_clip: float = 1.0  # max gradient norm
     patience: int = 5  # early stopping: epochs without a better validation loss
     val_fraction: float = 0.15  # share of sequences held out for validation
@@ -139,9 +141,9 @@ class TrainConfig:
             )
 
         try:
-            stretch = tuple(float(x) for x in self.genre_stretch)
+            stretch = [float(x) for x in self.genre_stretch]
         except (TypeError, ValueError):
-            stretch = (math.nan,)
+            stretch = [math.nan]
         if not all(math.isfinite(x) and x > 0 for x in stretch):
             raise ConfigError(
                 f"train.genre_stretch must be a list of positive numbers, not {self.genre_stretch!r}"

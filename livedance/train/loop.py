@@ -35,6 +35,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -575,7 +576,7 @@ def grounded(seqs: list) -> list:
 
 
 def stretched_contexts(
-    data: list[Prepared], rates: tuple[float, ...], norm: Normalisation, config: ModelConfig
+    data: list[Prepared], rates: Sequence[float], norm: Normalisation, config: ModelConfig
 ) -> list[tuple[np.ndarray, str]]:
     """The music context (T, C) and genre of every tempo-stretched copy (``rates``) of the songs
     of ``data`` whose genre is not the commonest (the most frames; ``train.augment``), for the
