@@ -174,7 +174,9 @@ def test_after_a_stall_the_backlog_is_dropped_not_burst(faulty_run):
     for name in ("stop2", "stop6"):
         end = faulty_run["marks"][name + "_end"]
         burst = int(((arrivals > end) & (arrivals < end + 0.3)).sum())
-        assert burst <= 12, f"{burst} frames within 0.3 s after {name}"  # was 58
+        # at the frame rate 7-8 frames fall in 0.3 s, and the backlog burst it guards against
+        # sent 58; a fresh clone's busy first run once sent 13 (a few frames of catch-up)
+        assert burst <= 16, f"{burst} frames within 0.3 s after {name}"  # was 58
         after = [(t, k, a) for t, k, a in frames if t > end + 0.5][:5]
         # resumed at the present: the frames sent then are of audio recorded just now
         ref = steady_offset(frames)
