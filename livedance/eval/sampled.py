@@ -123,10 +123,11 @@ def sampling_section(
 
     started = time.perf_counter()
     split, test = ev.load_split(data, "test")
-    held = list(split.test) + list(split.val)
+    val = list(split.val)
     if clip:
         test = [ev.clip_sequence(s, clip) for s in test]
-        held = [ev.clip_sequence(s, clip) for s in held]
+        val = [ev.clip_sequence(s, clip) for s in val]
+    held = list(test) + val
     sk, fps = split.train[0].skeleton, split.train[0].fps
     reference = ev.build_reference(split.train, sk, fps)
     dancer = load_dancer(model)
@@ -157,7 +158,6 @@ def sampling_section(
         return dancer.generate(f, seed=k)[0]
 
     seed_dist = ev.seed_distance(generate, test, reference) if dancer.samples else 0.0
-    val = held[len(test) :]
     val_div = _diversity_ratio([generate(s.features) for s in val], val, reference, fps)
     log("genre measurements")
     g = genre_report(split.train, held, generate, loso=not clip, switch_also=val)

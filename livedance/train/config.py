@@ -82,12 +82,10 @@ class TrainConfig:
     style_weight: float = 0.0  # weight of the genre critic's cross-entropy (``StyleCritic``)
     genre_balance: float = 0.0  # chunks per genre: 0 by frames, 1 every genre equally often
     genre_weight: float = 0.0  # weight of the auxiliary genre head's cross-entropy
-    genre_stretch: list[float] = field(
-        default_factory=list
-    )  # with model.genre_input: the music genre estimator
-    #   is also fit on the songs of every genre but the commonest, played this many times as
-    #   fast (``train.augment``: tempo-stretched features; the network trains on the songs as
-    #   they are); []: on the training songs alone
+    # with model.genre_input: the music genre estimator is also fit on the songs of every genre
+    # but the commonest, played this many times as fast (``train.augment``: tempo-stretched
+    # features; the network trains on the songs as they are); []: on the training songs alone
+    genre_stretch: list[float] = field(default_factory=list)
     grad_clip: float = 1.0  # max gradient norm
     patience: int = 5  # early stopping: epochs without a better validation loss
     val_fraction: float = 0.15  # share of sequences held out for validation
