@@ -1,6 +1,7 @@
 """Which songs the music genre estimator hears right, fit on the training songs alone or also on
-tempo-stretched copies of them (``TrainConfig.genre_stretch``): the table of the model card's
-"The music genre estimator hears other tempi".
+tempo-stretched copies of them (``TrainConfig.genre_stretch``), and leaning back to how common
+each genre is (``TrainConfig.genre_prior``): the table of the model card's "The music genre
+estimator hears other tempi" and "The music genre estimator leans to the waltz".
 
     .venv/bin/python models/genre_estimators.py
 
@@ -10,7 +11,7 @@ prints: the songs named right leaving one song out over the train and validation
 fit without the song and its copies), how many of those are not waltzes, the held-out songs
 (validation and test) named right by the fit on the train split, and the share of the frames
 of DANCE_C_6, DANCE_R_6 and DANCE_W_30 named right. A song's name is the genre named most over
-its frames after the first 10 s. About 10 minutes on two cores.
+its frames after the first 10 s. About 15 minutes on two cores.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from livedance.model.sampling import (  # noqa: E402
     CONTEXT_WARMUP,
     context_indices,
     fit_genre_estimator,
+    genre_prior_bias,
     genre_probabilities,
     music_context,
 )
@@ -37,13 +39,17 @@ from livedance.train.loop import compute_norm  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data" / "dwm"
 CONTEXT = 37  # the default's music context (configs/lstm-sa-sampling.toml)
-FORMS = [  # (name, tempo factors, stretch the waltzes too)
-    ("the training songs", (), False),
-    ("and every song at 0.85, 1.15", (0.85, 1.15), True),
-    ("and every song at 0.85, 0.92, 1.08, 1.15", (0.85, 0.92, 1.08, 1.15), True),
-    ("and every song at 0.8, 0.9, 1.1, 1.2", (0.8, 0.9, 1.1, 1.2), True),
-    ("and the non-waltz songs at 0.8, 0.9, 1.1, 1.2 (the default)", (0.8, 0.9, 1.1, 1.2), False),
-    ("and the non-waltz songs at 0.85, 0.92, 1.08, 1.15", (0.85, 0.92, 1.08, 1.15), False),
+RARER = (0.8, 0.9, 1.1, 1.2)
+FORMS = [  # (name, tempo factors, stretch the waltzes too, genre_prior)
+    ("the training songs", (), False, 0.0),
+    ("and every song at 0.85, 1.15", (0.85, 1.15), True, 0.0),
+    ("and every song at 0.85, 0.92, 1.08, 1.15", (0.85, 0.92, 1.08, 1.15), True, 0.0),
+    ("and every song at 0.8, 0.9, 1.1, 1.2", RARER, True, 0.0),
+    ("and the non-waltz songs at 0.8, 0.9, 1.1, 1.2 (stop 25's default)", RARER, False, 0.0),
+    ("and the non-waltz songs at 0.85, 0.92, 1.08, 1.15", (0.85, 0.92, 1.08, 1.15), False, 0.0),
+    ("stop 25's, genre_prior 0.25 (the default)", RARER, False, 0.25),
+    ("stop 25's, genre_prior 0.5", RARER, False, 0.5),
+    ("stop 25's, genre_prior 1", RARER, False, 1.0),
 ]
 WATCH = ("DANCE_C_6", "DANCE_R_6", "DANCE_W_30")
 
@@ -73,17 +79,19 @@ def main() -> None:
     print("| the estimator fit on | leave one song out (35) | non-waltz of those (11) | "
           "held-out right (12) | " + " / ".join(w[6:] for w in WATCH) + " |")  # fmt: skip
     print("|---|---:|---:|---:|---|")
-    for label, rates, waltz in FORMS:
+    for label, rates, waltz, lean in FORMS:
         copies = {
             k: [context(stretch_features(v[2], r, names, norm.feature_mean, norm.feature_std))
                 for r in rates] if (waltz or v[1] != "W") and v[0] != "test" else []
             for k, v in songs.items()
         }  # fmt: skip
 
-        def fit(pool: list[str], copies: dict = copies):
+        def fit(pool: list[str], copies: dict = copies, lean: float = lean):
             xs = [c for k in pool for c in [plain[k], *copies[k]]]
             ys = [genres.index(songs[k][1]) for k in pool for _ in range(1 + len(copies[k]))]
-            return fit_genre_estimator(xs, ys, len(genres))
+            song_labels = [genres.index(songs[k][1]) for k in pool]
+            prior = genre_prior_bias(song_labels, len(genres), lean) if lean else None
+            return fit_genre_estimator(xs, ys, len(genres), prior=prior)
 
         pool = [k for k, v in songs.items() if v[0] in ("train", "val")]
         loso = {k: named(fit([q for q in pool if q != k]), k)[0] for k in pool}

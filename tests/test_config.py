@@ -61,6 +61,8 @@ def test_empty_file_gives_defaults(tmp_path: Path) -> None:
         ("[train\n", "not valid TOML"),
         ("[train]\ngenre_stretch = [0.8, -1.0]\n", "genre_stretch must be a list of positive"),
         ('[train]\ngenre_stretch = "fast"\n', "genre_stretch must be a list of positive"),
+        ("[train]\ngenre_prior = 1.5\n", "genre_prior must be in 0..1, not 1.5"),
+        ("[train]\ngenre_prior = -0.25\n", "genre_prior must be in 0..1"),
     ],
 )
 def test_bad_configs_name_the_problem(tmp_path: Path, text: str, message: str) -> None:

@@ -363,3 +363,37 @@ def test_diversity_ratio_and_what_the_music_genre_estimator_hears(songs) -> None
     assert [h[0] for h in heard] == [s.name for s in test]
     assert all(0 < int(h[2]) <= 100 for h in heard)
     assert music_genre_lines(load_dancer(DETERMINISTIC_MODEL), test) == []
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not DATA.is_dir(), reason="shared dataset not present")
+def test_sampling_section_dances_each_song_once_per_seed_and_temperature(
+    tmp_path: Path, monkeypatch
+) -> None:
+    import hashlib
+
+    from helpers import tiny_checkpoint
+
+    from livedance.eval.sampled import sampling_section
+    from livedance.model.dancer import Dancer
+
+    made: list[tuple[bytes, int, float]] = []
+    real_generate = Dancer.generate
+
+    def counted(self, features, *args, seed: int = 0, **kw):
+        made.append((hashlib.sha1(np.ascontiguousarray(features).tobytes()).digest(), seed,
+                     self.temperature))  # fmt: skip
+        return real_generate(self, features, *args, seed=seed, **kw)
+
+    monkeypatch.setattr(Dancer, "generate", counted)
+    ckpt = tiny_checkpoint(tmp_path / "s.pt", model_args={"mixtures": 2})
+    text = sampling_section(str(DATA), ckpt, None, tmp_path / "fig", temperatures=(1.0, 0.0),
+                            seeds=2, md_dir=tmp_path, clip=6.0, log=lambda *a: None)  # fmt: skip
+    assert "### Targets (issue 11)" in text and "genre switch delay" in text
+    assert "| seeds 0-1 |" in text and "of 12 songs; met on" in text
+    assert len(made) == len(set(made))  # no dance is made twice
+    at_t1 = [m for m in made if m[2] == 1.0]
+    # seed 0: the 12 held-out songs (the wrong songs are test songs: no more), the 6 chains of
+    # the test songs and the 6 of the validation songs; seed 1: the 12 songs, the 6 test chains
+    assert {m[1] for m in at_t1} == {0, 1} and len(at_t1) == 12 + 12 + 12 + 6
+    assert len([m for m in made if m[2] == 0.0]) == 6

@@ -26,6 +26,8 @@ from helpers import REPO, UdpCollector, free_udp_port, tiny_checkpoint
 from pulse import VirtualMic, missing_tools
 
 from livedance.audio.capture import REOPEN_DELAY_ENV
+from livedance.run.live import LiveOptions
+from livedance.run.session import STALE_FACTOR
 
 FPS = 25.0
 SLOW_REOPEN_S = 1.5  # each reopen attempt of the slow-reopen run (the test hook)
@@ -174,9 +176,12 @@ def test_after_a_stall_the_backlog_is_dropped_not_burst(faulty_run):
     for name in ("stop2", "stop6"):
         end = faulty_run["marks"][name + "_end"]
         burst = int(((arrivals > end) & (arrivals < end + 0.3)).sum())
-        # at the frame rate 7-8 frames fall in 0.3 s, and the backlog burst it guards against
-        # sent 58; a fresh clone's busy first run once sent 13 (a few frames of catch-up)
-        assert burst <= 16, f"{burst} frames within 0.3 s after {name}"  # was 58
+        # In 0.3 s the frame rate sends 7-8 frames. On top of them SkipLate may send the tail
+        # of the stall: the frames of audio recorded under STALE_FACTOR * max_lag (0.4 s) ago,
+        # as they trickle in with nothing newer waiting (a fresh clone's busy first run sent
+        # 13). The backlog burst this guards against sent 58: every frame of the stall.
+        bound = math.ceil(FPS * (0.3 + STALE_FACTOR * LiveOptions.max_lag))
+        assert burst <= bound, f"{burst} frames within 0.3 s after {name} (at most {bound})"
         after = [(t, k, a) for t, k, a in frames if t > end + 0.5][:5]
         # resumed at the present: the frames sent then are of audio recorded just now
         ref = steady_offset(frames)

@@ -17,7 +17,10 @@ from livedance.model.sampling import (
     ContextState,
     Draws,
     context_indices,
+    fit_genre_estimator,
     frame_normals,
+    genre_prior_bias,
+    genre_probabilities,
     music_context,
     sample_mixture,
     stream_key,
@@ -233,3 +236,23 @@ def test_music_genre_is_what_the_step_reads(tmp_path: Path) -> None:
     assert heard[:, 0].std() > 0.01  # the reading changes with the music
     with pytest.raises(ValueError, match="genre_input"):
         load_dancer(tiny_checkpoint(tmp_path / "n.pt")).music_genre(feats)
+
+
+def test_the_genre_prior_leans_the_balanced_estimator_towards_the_commoner_genre() -> None:
+    rng = np.random.default_rng(0)
+    # three songs of genre 1 and one of genre 0, whose contexts overlap: a balanced fit is torn
+    contexts = [rng.normal(0.3 * (g == 1), 1.0, (400, 5)) for g in (0, 1, 1, 1)]
+    labels = [0, 1, 1, 1]
+    bias = genre_prior_bias(labels, 2, 0.5)
+    np.testing.assert_allclose(bias, 0.5 * np.log([0.25, 0.75]))
+    assert not genre_prior_bias(labels, 2, 0.0).any()
+    plain = fit_genre_estimator(contexts, labels, 2)
+    leaned = fit_genre_estimator(contexts, labels, 2, prior=bias)
+    for a, b in zip(plain[:1] + plain[2:], leaned[:1] + leaned[2:]):  # the weights are the same
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_allclose(leaned[1] - plain[1], bias, atol=1e-6)  # the bias is leaned
+    x = np.concatenate(contexts[:1]).astype(np.float32)
+    p0, p1 = genre_probabilities(x, *plain)[:, 1], genre_probabilities(x, *leaned)[:, 1]
+    assert (p1 > p0).all() and p1.mean() > p0.mean() + 0.05  # the commoner genre, more often
+    with pytest.raises(ValueError, match="at least one song"):
+        genre_prior_bias([1, 1], 2, 0.5)

@@ -715,3 +715,21 @@ def test_the_genre_estimator_also_hears_the_rarer_genres_at_other_tempi() -> Non
     with pytest.raises(ConfigError, match="genre_stretch needs model.genre_input"):
         train_model(seqs[:2], seqs[2:], ModelConfig(n_features=28, pose_dim=73, **TINY), cfg,
                     DWM23, progress=False)  # fmt: skip
+
+
+def test_the_genre_prior_leans_the_trained_estimator_by_the_training_songs_shares() -> None:
+    seqs = dwm_sequences(4)
+    seqs[1].genre = "C"
+    seqs[2].genre = "C"  # training songs: C, C, W (the validation song is a W)
+    mc = ModelConfig(n_features=28, pose_dim=73, mixtures=2, context=3,
+                     genre_input=2, context_means=True, **TINY)  # fmt: skip
+    train, val = [seqs[0], seqs[1], seqs[2]], [seqs[3]]
+    plain = train_model(train, val, mc, tiny_train(epochs=1), DWM23, progress=False)
+    res = train_model(train, val, mc, tiny_train(epochs=1, genre_prior=0.5), DWM23,
+                      progress=False)  # fmt: skip
+    torch.testing.assert_close(res.model.genre_w, plain.model.genre_w)
+    lean = (res.model.genre_b - plain.model.genre_b).numpy()
+    np.testing.assert_allclose(lean, 0.5 * np.log([2 / 3, 1 / 3]), atol=1e-6)  # C, W
+    with pytest.raises(ConfigError, match="genre_prior needs model.genre_input"):
+        train_model(train, val, ModelConfig(n_features=28, pose_dim=73, **TINY),
+                    tiny_train(epochs=1, genre_prior=0.5), DWM23, progress=False)  # fmt: skip

@@ -213,7 +213,9 @@ def majority_share(genres: Sequence[str]) -> float:
 
 __all__ = [
     "GenreClassifier",
+    "chain_delays",
     "classify_dances",
+    "danced_chains",
     "fit",
     "loso_accuracy",
     "majority_share",
@@ -247,6 +249,7 @@ def genre_report(
     *,
     loso: bool = True,
     switch_also: Sequence | None = None,
+    clf: GenreClassifier | None = None,
 ) -> dict:
     """Every genre measurement of one model: ``generate(features) -> joints`` on held-out songs.
 
@@ -257,9 +260,11 @@ def genre_report(
         loso: also the leave-one-sequence-out accuracy on the train split's real dances.
         switch_also: more held-out songs whose chains are judged too (``switches_also``; the
             chains of ``switches`` are of ``held_out``'s first songs).
+        clf: the classifier ``fit`` on ``train`` already (fitted here if not given).
     """
     sk, fps = train[0].skeleton, train[0].fps
-    clf = fit([s.poses for s in train], [s.genre for s in train], sk, fps)
+    if clf is None:
+        clf = fit([s.poses for s in train], [s.genre for s in train], sk, fps)
     truth = [s.genre for s in held_out]
     real = classify_dances(clf, [s.poses for s in held_out])
     gen = classify_dances(clf, [generate(s.features) for s in held_out])
@@ -285,18 +290,31 @@ def genre_report(
     return out
 
 
+def chain_delays(clf: GenreClassifier, seqs: Sequence, poses_of, fps: float) -> list[float]:
+    """The genre-switch delay of each chain of two of ``seqs`` (``switch_pairs``), danced as
+    ``poses_of(first, second)`` (joints of the whole stream)."""
+    out = []
+    for i, j in switch_pairs(seqs):
+        a, b = seqs[i], seqs[j]
+        out.append(switch_delay(clf, poses_of(a, b), len(a.features) / fps, b.genre)[0])
+    return out
+
+
+def danced_chains(generate):
+    """``chain_delays``'s ``poses_of`` for a model: ``generate(features) -> joints`` on the two
+    songs' music joined."""
+    return lambda a, b: generate(np.concatenate([a.features, b.features]))
+
+
 def switch_report(clf: GenreClassifier, seqs: Sequence, generate, fps: float) -> list[dict]:
     """The genre-switch delay of each chain of two of ``seqs`` (``switch_pairs``) danced as one
     stream, and of their real dances chained: ``{"from", "to", "delay_s", "real_delay_s"}``."""
+    delays = chain_delays(clf, seqs, danced_chains(generate), fps)
+    real = chain_delays(clf, seqs, lambda a, b: np.concatenate([a.poses, b.poses]), fps)
     switches = []
-    for i, j in switch_pairs(seqs):
-        a, b = seqs[i], seqs[j]
-        poses = generate(np.concatenate([a.features, b.features]))
-        delay, _, _ = switch_delay(clf, poses, len(a.features) / fps, b.genre)
-        real_poses = np.concatenate([a.poses, b.poses])
-        real_delay, _, _ = switch_delay(clf, real_poses, len(a.poses) / fps, b.genre)
+    for (i, j), delay, real_delay in zip(switch_pairs(seqs), delays, real):
         switches.append(
-            {"from": a.name, "to": b.name, "delay_s": delay, "real_delay_s": real_delay}
+            {"from": seqs[i].name, "to": seqs[j].name, "delay_s": delay, "real_delay_s": real_delay}
         )
     return switches
 

@@ -19,6 +19,7 @@ the file as it is; it needs no retraining. It measures what issue 11 asks for:
 
 from __future__ import annotations
 
+import hashlib
 import time
 from pathlib import Path
 
@@ -26,6 +27,7 @@ import numpy as np
 
 from livedance.atomic import atomic_path
 from livedance.errors import OutputError
+from livedance.eval import genre as G
 from livedance.eval import harness as ev
 from livedance.eval import metrics
 from livedance.eval.genre import genre_lines, genre_report
@@ -36,14 +38,60 @@ from livedance.model.sampling import CONTEXT_WARMUP
 START = "<!-- sampling-section: start (livedance eval --sampling-section) -->"
 END = "<!-- sampling-section: end -->"
 TEMPERATURES = (1.0, 2.0, 0.0)
+SEEDS = 10  # seeds of the dance (0 .. SEEDS - 1) whose spread the targets table also gives
 GENRE_NAMES = {"C": "cha-cha", "R": "rumba", "T": "tango", "W": "waltz"}
 
 
+def seed_figures(
+    generate, clf, test: list, held: list, reference, names, real: dict
+) -> dict[str, float]:
+    """The targets' figures of one seed's dances (``generate(features) -> joints``): against
+    the real dances' row ``real`` on the test songs, the genre on the ``held`` songs, the
+    switches of the test songs' chains."""
+    fps = reference.fps
+    row = ev.evaluate_dances([generate(s.features) for s in test], test, reference, names)
+    labels = G.classify_dances(clf, [generate(s.features) for s in held])
+    delays = G.chain_delays(clf, test, G.danced_chains(generate), fps)
+    return {
+        "fid": row["FID_k"] / real["FID_k"],
+        "speed": row["speed m/s"] / real["speed m/s"],
+        "jerk": row["jerk m/s3"] / real["jerk m/s3"],
+        "div": row["diversity"] / real["diversity"],
+        "ratio": row["ratio a=0.5"],
+        "genre": float(sum(a == s.genre for a, s in zip(labels, held))),
+        "every_genre": float(all(a == s.genre for a, s in zip(labels, held) if s.genre != "T")),
+        "switches": float(sum(d <= 10 for d in delays)),
+        "switch_all": float(bool(delays) and max(delays) <= 10),
+    }
+
+
+def _spread(figs: list[dict], key: str, fmt: str, unit: str = "", met=None) -> str:
+    """The mean, lowest and highest of ``key`` over the seeds' figures, and on how many seeds
+    the target is met (``met(value)``); empty without figures."""
+    if not figs:
+        return ""
+    v = np.array([f[key] for f in figs])
+    lo, hi = format(v.min(), fmt), format(v.max(), fmt)
+    out = f"{format(v.mean(), fmt)}{unit} ({lo}-{hi}{unit})"
+    if met is not None:
+        out += f"; met on {sum(bool(met(x)) for x in v)}"
+    return out
+
+
 def _targets(
-    m: dict, t: dict, wrong: dict, seed_dist: float, g: dict, val_div: float
+    m: dict, t: dict, wrong: dict, seed_dist: float, g: dict, val_div: float, figs: list[dict]
 ) -> list[list[str]]:
+    """The targets table's rows: measurement, seed 0's result, the seeds' spread (``figs``:
+    ``seed_figures`` of seeds 0, 1, ...), target, met on seed 0."""
+
     def ok(flag: bool) -> str:
         return "met" if flag else "not met"
+
+    def sp(key: str, fmt: str, unit: str = "", met=None) -> str:
+        return _spread(figs, key, fmt, unit, met)
+
+    def on(key: str) -> str:
+        return f"; met on {int(sum(f[key] for f in figs))}" if figs else ""
 
     fid = m["FID_k"] / t["FID_k"]
     speed = m["speed m/s"] / t["speed m/s"]
@@ -52,27 +100,35 @@ def _targets(
     delays = [s["delay_s"] for s in g["switches"]]
     also = [s["delay_s"] for s in g.get("switches_also", [])]
     held = [(a, b) for a, b in zip(g["generated_labels"], g["truth"]) if b != "T"]
+    n_held = len(g["truth"])
+    n_chains = len(delays)
     return [
         ["FID_k / real dances' FID_k", f"{fid:.1f}x ({m['FID_k']:.1f} vs {t['FID_k']:.1f})",
-         "at most 3x", ok(fid <= 3)],
-        ["FID_g", f"{m['FID_g']:.1f} (real {t['FID_g']:.1f})", "reported", ""],
-        ["mean joint speed / real", f"{speed:.2f}x", "0.85x-1.15x", ok(0.85 <= speed <= 1.15)],
-        ["jerk / real", f"{jerk:.2f}x", "0.5x-2x", ok(0.5 <= jerk <= 2)],
+         sp("fid", ".1f", "x", lambda x: x <= 3), "at most 3x", ok(fid <= 3)],
+        ["FID_g", f"{m['FID_g']:.1f} (real {t['FID_g']:.1f})", "", "reported", ""],
+        ["mean joint speed / real", f"{speed:.2f}x",
+         sp("speed", ".2f", "x", lambda x: 0.85 <= x <= 1.15), "0.85x-1.15x",
+         ok(0.85 <= speed <= 1.15)],
+        ["jerk / real", f"{jerk:.2f}x", sp("jerk", ".2f", "x", lambda x: 0.5 <= x <= 2),
+         "0.5x-2x", ok(0.5 <= jerk <= 2)],
         ["songs differ (diversity / real)", f"{div:.2f}x (the validation songs: {val_div:.2f}x)",
-         "at least 1x", ok(div >= 1)],
-        ["the same song, seeds 0 and 1 (kinetic distance)", f"{seed_dist:.2f}",
+         sp("div", ".2f", "x", lambda x: x >= 1), "at least 1x", ok(div >= 1)],
+        ["the same song, seeds 0 and 1 (kinetic distance)", f"{seed_dist:.2f}", "",
          "two different dances (> 0)", ok(seed_dist > 0)],
         ["scoreRatio a=0.5", f"{m['ratio a=0.5']:.3f} (wrong song {wrong['ratio a=0.5']:.3f})",
-         "at least 1.02", ok(m["ratio a=0.5"] >= 1.02)],
+         sp("ratio", ".3f", "", lambda x: x >= 1.02), "at least 1.02", ok(m["ratio a=0.5"] >= 1.02)],
         ["beat alignment", f"{m['beat align']:.3f} (wrong song {wrong['beat align']:.3f}, "
-         f"real {t['beat align']:.3f})", "reported", ""],
+         f"real {t['beat align']:.3f})", "", "reported", ""],
         ["genre of generated held-out dances", f"{g['generated_accuracy']:.3f} "
          f"(majority class {g['majority']:.3f})",
+         (sp("genre", ".1f") + f" of {n_held} songs" + on("every_genre")) if figs else "",
          "every cha-cha, rumba, waltz; above majority",
          ok(all(a == b for a, b in held) and g["generated_accuracy"] > g["majority"])],
         ["genre switch delay", ", ".join(f"{d:.0f} s" for d in delays)
          + (" (the validation songs: " + ", ".join(f"{d:.0f} s" for d in also) + ")"
             if also else ""),
+         (sp("switches", ".1f") + f" of {n_chains} within 10 s" + on("switch_all"))
+         if figs else "",
          "within 10 s", ok(bool(delays) and max(delays) <= 10)],
     ]  # fmt: skip
 
@@ -112,6 +168,7 @@ def sampling_section(
     figures: Path,
     *,
     temperatures: tuple[float, ...] = TEMPERATURES,
+    seeds: int = SEEDS,
     md_dir: Path = Path("docs"),
     clip: float = 0.0,
     log=print,
@@ -135,16 +192,32 @@ def sampling_section(
     rows: dict[str, dict[str, float]] = {}
     dances_t1 = None
     controls = None
-    for temp in temperatures if dancer.samples else (1.0,):
+    made: dict[tuple[float, int, bytes], np.ndarray] = {}
+
+    def generate(f: np.ndarray, k: int = 0) -> np.ndarray:
+        """The dance of raw features ``f`` with seed ``k`` at the dancer's temperature, made once
+        per song, seed and temperature: a song's own dance is also another's wrong-song dance,
+        and the table's dances are the seeds', the diversity's and the genre's."""
+        key = (
+            float(dancer.temperature),
+            k,
+            hashlib.sha1(np.ascontiguousarray(f).tobytes()).digest(),
+        )
+        if key not in made:
+            made[key] = dancer.generate(f, seed=k)[0]
+        return made[key]
+
+    temps = temperatures if dancer.samples else (1.0,)
+    for temp in temps:
         dancer.temperature = temp
         log(f"evaluating {model} at temperature {temp:g}")
-        r, d = ev.evaluate_methods(test, reference, names, lambda f: dancer.generate(f, seed=0)[0])
+        r, d = ev.evaluate_methods(test, reference, names, generate)
         label = f"sampling lstm-sa, T={temp:g}" if dancer.samples else "shipped model"
         rows[label] = r[MODEL]
         rows[f"{label}, wrong song"] = r[WRONG_SONG]
         if dances_t1 is None:
             dances_t1, controls, main_label = d, r, label
-    dancer.temperature = temperatures[0] if dancer.samples else 1.0
+    dancer.temperature = temps[0]
     if baseline is not None:
         base = load_dancer(baseline)
         log(f"evaluating {baseline}")
@@ -154,13 +227,17 @@ def sampling_section(
     for k in (GROUND_TRUTH, "other song's dance", "static mean pose"):
         rows[k] = controls[k]
 
-    def generate(f: np.ndarray, k: int = 0) -> np.ndarray:
-        return dancer.generate(f, seed=k)[0]
-
     seed_dist = ev.seed_distance(generate, test, reference) if dancer.samples else 0.0
     val_div = _diversity_ratio([generate(s.features) for s in val], val, reference, fps)
     log("genre measurements")
-    g = genre_report(split.train, held, generate, loso=not clip, switch_also=val)
+    clf = G.fit([q.poses for q in split.train], [q.genre for q in split.train], sk, fps)
+    g = genre_report(split.train, held, generate, loso=not clip, switch_also=val, clf=clf)
+    figs = []
+    for k in range(seeds if dancer.samples else 0):
+        if k:
+            log(f"seed {k}")
+        figs.append(seed_figures(lambda f, k=k: generate(f, k), clf, list(test), held,
+                                 reference, names, rows[GROUND_TRUTH]))  # fmt: skip
     base_g = None
     if baseline is not None:
         base_g = genre_report(
@@ -189,6 +266,7 @@ def sampling_section(
                                 f"skeleton frames (first 4 s), {main_label} vs real")  # fmt: skip
     m, t, wrong = rows[main_label], rows[GROUND_TRUTH], rows[f"{main_label}, wrong song"]
     minutes = (time.perf_counter() - started) / 60
+    span = f"seeds 0-{len(figs) - 1}" if len(figs) > 1 else "the seeds"
 
     def shown(path: str | Path) -> str:
         p = Path(path).resolve()
@@ -217,10 +295,14 @@ def sampling_section(
         "",
         f"### Targets (issue 11), at temperature {temperatures[0]:g}",
         "",
-        "| measurement | result | target | |",
-        "|---|---|---|---|",
+        f"Seed 0's dances, and the mean (lowest-highest) over {span}'s dances with the number "
+        "of those seeds on which the target is met.",
+        "",
+        f"| measurement | result, seed 0 | {span} | target | seed 0 |",
+        "|---|---|---|---|---|",
     ]
-    lines += ["| " + " | ".join(r) + " |" for r in _targets(m, t, wrong, seed_dist, g, val_div)]
+    rows_t = _targets(m, t, wrong, seed_dist, g, val_div, figs)
+    lines += ["| " + " | ".join(r) + " |" for r in rows_t]
     lines += ["", "### Genre", ""] + genre_lines(g) + music_genre_lines(dancer, held)
     if base_g is not None:
         lines += [

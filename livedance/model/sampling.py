@@ -202,9 +202,13 @@ def fit_genre_estimator(
     every: int = 10,
     l2: float = 0.1,
     steps: int = 500,
+    prior: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Multinomial logistic regression, balanced classes, on frames ``skip, skip + every ...`` of
-    each song's context (the first seconds warm the averages up): (w, b, mean, std)."""
+    each song's context (the first seconds warm the averages up): (w, b, mean, std).
+
+    ``prior`` (G,), if given, is added to the fitted bias: log-odds that lean the balanced fit
+    back towards how common each genre is (``genre_prior_bias``)."""
     xs = [c[skip::every] if len(c) > skip else c[-1:] for c in contexts]
     x = np.concatenate(xs).astype(np.float64)
     y = np.concatenate([np.full(len(c), g) for c, g in zip(xs, labels)])
@@ -223,8 +227,21 @@ def fit_genre_estimator(
         g = (pr - onehot) * sw[:, None]
         w -= 0.5 * (xn.T @ g + l2 * w)
         b -= 0.5 * g.sum(0)
+    if prior is not None:
+        b = b + np.asarray(prior, np.float64)
     f32 = np.float32
     return w.astype(f32), b.astype(f32), mean.astype(f32), std.astype(f32)
+
+
+def genre_prior_bias(labels: list[int], n_genres: int, weight: float) -> np.ndarray:
+    """``weight`` times the log of each genre's share of the songs ``labels`` (one label per
+    song, every genre present): (G,) float64, the ``prior`` of ``fit_genre_estimator``. At weight
+    1 the balanced fit's probabilities are multiplied by the songs' genre shares (the data's base
+    rate, as an unbalanced fit would have it), at 0 they are left balanced."""
+    counts = np.bincount(np.asarray(labels, np.int64), minlength=n_genres).astype(np.float64)
+    if (counts == 0).any():
+        raise ValueError("every genre needs at least one song for the genre prior")
+    return weight * np.log(counts / counts.sum())
 
 
 def song_contexts(
@@ -244,6 +261,7 @@ def song_contexts(
 __all__ = [
     "CONTEXT_WARMUP",
     "fit_genre_estimator",
+    "genre_prior_bias",
     "song_contexts",
     "genre_probabilities",
     "CONTEXT_CHANNELS",

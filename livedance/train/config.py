@@ -86,6 +86,10 @@ class TrainConfig:
     # but the commonest, played this many times as fast (``train.augment``: tempo-stretched
     # features; the network trains on the songs as they are); []: on the training songs alone
     genre_stretch: list[float] = field(default_factory=list)
+    # with model.genre_input: the music genre estimator's balanced fit leans back towards how
+    # common each genre is among the training songs by this much (its bias plus this times the
+    # log of each genre's share of the songs: 0 balanced, 1 the data's base rate)
+    genre_prior: float = 0.0
     grad_clip: float = 1.0  # max gradient norm
     patience: int = 5  # early stopping: epochs without a better validation loss
     val_fraction: float = 0.15  # share of sequences held out for validation
@@ -147,6 +151,8 @@ class TrainConfig:
                 f"train.genre_stretch must be a list of positive numbers, not {self.genre_stretch!r}"
             )
         self.genre_stretch = stretch
+        if not (math.isfinite(self.genre_prior) and 0.0 <= self.genre_prior <= 1.0):
+            raise ConfigError(f"train.genre_prior must be in 0..1, not {self.genre_prior}")
         if self.carry_chunks and self.burn_in:
             raise ConfigError("train.carry_chunks and train.burn_in cannot be used together")
         if self.carry_chunks and (self.grow_epochs or self.chunk_end):

@@ -69,6 +69,7 @@ from livedance.model.rig import Rig, rig_for_training
 from livedance.model.sampling import (
     context_indices,
     fit_genre_estimator,
+    genre_prior_bias,
     music_context,
     song_contexts,
 )
@@ -654,8 +655,9 @@ def train_model(
             print(f"style critic: {fitted:.3f} of the training songs' windows named right")
     val_len = min(cfg.final_schedule()[0] * 4, max((len(d.poses) for d in va), default=0))
     val_chunks = fixed_chunks(va, val_len) if val_len >= 2 else None
-    if cfg.genre_stretch and not model_config.genre_input:
-        raise ConfigError("train.genre_stretch needs model.genre_input (a music genre estimator)")
+    for key in ("genre_stretch", "genre_prior"):
+        if getattr(cfg, key) and not model_config.genre_input:
+            raise ConfigError(f"train.{key} needs model.genre_input (a music genre estimator)")
     if model_config.piece_song:  # the song prior knows every training song
         model_config = dataclasses.replace(model_config, piece_songs=len(tr))
     model = DanceModel(model_config)
@@ -668,6 +670,9 @@ def train_model(
             contexts + [c for c, _ in more],
             labels + [names.index(g) for _, g in more],
             len(names),
+            prior=genre_prior_bias(labels, len(names), cfg.genre_prior)
+            if cfg.genre_prior
+            else None,
         )
         with torch.no_grad():
             for buf, value in zip(("genre_w", "genre_b", "genre_mean", "genre_std"), est):
