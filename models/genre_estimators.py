@@ -11,7 +11,9 @@ prints: the songs named right leaving one song out over the train and validation
 fit without the song and its copies), how many of those are not waltzes, the held-out songs
 (validation and test) named right by the fit on the train split, and the share of the frames
 of DANCE_C_6, DANCE_R_6 and DANCE_W_30 named right. A song's name is the genre named most over
-its frames after the first 10 s. About 15 minutes on two cores.
+its frames after the first 10 s. A lean (``genre_prior``) takes the genres' shares of the train
+split's songs, as ``livedance train`` does, for every fit (leaving out the one tango would
+leave its genre no share). About 15 minutes on two cores.
 """
 
 from __future__ import annotations
@@ -45,11 +47,11 @@ FORMS = [  # (name, tempo factors, stretch the waltzes too, genre_prior)
     ("and every song at 0.85, 1.15", (0.85, 1.15), True, 0.0),
     ("and every song at 0.85, 0.92, 1.08, 1.15", (0.85, 0.92, 1.08, 1.15), True, 0.0),
     ("and every song at 0.8, 0.9, 1.1, 1.2", RARER, True, 0.0),
-    ("and the non-waltz songs at 0.8, 0.9, 1.1, 1.2 (stop 25's default)", RARER, False, 0.0),
+    ("and the non-waltz songs at 0.8, 0.9, 1.1, 1.2 (the default)", RARER, False, 0.0),
     ("and the non-waltz songs at 0.85, 0.92, 1.08, 1.15", (0.85, 0.92, 1.08, 1.15), False, 0.0),
-    ("stop 25's, genre_prior 0.25 (the default)", RARER, False, 0.25),
-    ("stop 25's, genre_prior 0.5", RARER, False, 0.5),
-    ("stop 25's, genre_prior 1", RARER, False, 1.0),
+    ("the default's, genre_prior 0.25 (trained, not chosen)", RARER, False, 0.25),
+    ("the default's, genre_prior 0.5", RARER, False, 0.5),
+    ("the default's, genre_prior 1", RARER, False, 1.0),
 ]
 WATCH = ("DANCE_C_6", "DANCE_R_6", "DANCE_W_30")
 
@@ -60,6 +62,7 @@ def main() -> None:
     names = FeatureConfig().names
     channels = context_indices(names)
     genres = sorted({s.genre for s in split.train})
+    shares = [genres.index(s.genre) for s in split.train]  # the lean's shares, for every fit
     songs = {}
     for part in ("train", "val", "test"):
         for s in getattr(split, part):
@@ -89,8 +92,7 @@ def main() -> None:
         def fit(pool: list[str], copies: dict = copies, lean: float = lean):
             xs = [c for k in pool for c in [plain[k], *copies[k]]]
             ys = [genres.index(songs[k][1]) for k in pool for _ in range(1 + len(copies[k]))]
-            song_labels = [genres.index(songs[k][1]) for k in pool]
-            prior = genre_prior_bias(song_labels, len(genres), lean) if lean else None
+            prior = genre_prior_bias(shares, len(genres), lean) if lean else None
             return fit_genre_estimator(xs, ys, len(genres), prior=prior)
 
         pool = [k for k, v in songs.items() if v[0] in ("train", "val")]

@@ -13,6 +13,9 @@ the file as it is; it needs no retraining. It measures what issue 11 asks for:
   dances differ (a second split of the same make-up as the test split's);
 - what the model's music genre estimator hears in each held-out song (the genre it feeds the
   network and the genre prior);
+- the targets over ``SEEDS`` seeds of the dance (seed 0 is the rest of the section's): each
+  target's mean, lowest and highest figure and on how many seeds it is met, since one draw can
+  meet a target that the model does not (``seed_figures``);
 - two figures: joint speed with the beats, and skeleton frames, for a cha-cha, a rumba and a
   waltz of the test split, generated against real.
 """
