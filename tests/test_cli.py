@@ -83,6 +83,8 @@ BAD_NUMBERS = [
     (["demo", "--seconds", "1e12"], "--seconds 1e12 must be at least 1 and at most 3600"),
     (["demo", "--bpm", "0"], "--bpm 0 must be at least 30"),
     (["eval", "--clip", "-1"], "--clip -1 must be at least 0"),
+    (["eval", "--seeds", "0"], "--seeds 0 must be at least 1"),
+    (["eval", "--seeds", "2.5"], "--seeds '2.5' must be a whole number"),
     (["train", "--data", "d", "--epochs", "0"], "--epochs 0 must be at least 1"),
     (["train", "--data", "d", "--max-minutes", "nan"], "--max-minutes 'nan' must be a finite"),
     (["render", "p.npz", "--fps", "0"], "--fps 0 must be positive"),

@@ -86,6 +86,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "MD (docs/results.md) with its figures under --figures; no training",
     )
     p.add_argument(
+        "--seeds",
+        type=number_type("--seeds", lo=1, hi=100, integer=True),
+        default=10,
+        metavar="N",
+        help="--sampling-section: the targets table also gives each figure's spread over "
+        "seeds 0 .. N-1 of the dance (default 10; 1: seed 0 only)",
+    )
+    p.add_argument(
         "--baseline",
         default=None,
         help="--sampling-section: the deterministic model to compare with "

@@ -269,7 +269,7 @@ def sampling_section(
                                 f"skeleton frames (first 4 s), {main_label} vs real")  # fmt: skip
     m, t, wrong = rows[main_label], rows[GROUND_TRUTH], rows[f"{main_label}, wrong song"]
     minutes = (time.perf_counter() - started) / 60
-    span = f"seeds 0-{len(figs) - 1}" if len(figs) > 1 else "the seeds"
+    span = f"seeds 0-{len(figs) - 1}" if len(figs) > 1 else "seed 0"
 
     def shown(path: str | Path) -> str:
         p = Path(path).resolve()
@@ -347,7 +347,7 @@ def sampling_section_command(args) -> int:
     baseline = args.baseline or (DETERMINISTIC_MODEL if DETERMINISTIC_MODEL.is_file() else None)
     section = sampling_section(
         args.data, args.model, baseline, Path(args.figures), md_dir=md.parent,
-        clip=args.clip,
+        clip=args.clip, seeds=args.seeds,
     )  # fmt: skip
     write_section(md, section)
     print(section)
