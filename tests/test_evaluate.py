@@ -397,3 +397,8 @@ def test_sampling_section_dances_each_song_once_per_seed_and_temperature(
     # the test songs and the 6 of the validation songs; seed 1: the 12 songs, the 6 test chains
     assert {m[1] for m in at_t1} == {0, 1} and len(at_t1) == 12 + 12 + 12 + 6
     assert len([m for m in made if m[2] == 0.0]) == 6
+    one = sampling_section(str(DATA), ckpt, None, tmp_path / "fig", temperatures=(1.0,),
+                           seeds=1, md_dir=tmp_path, clip=6.0, log=lambda *a: None)  # fmt: skip
+    targets = one[one.index("### Targets") : one.index("### Genre")]
+    assert "| measurement | result | target | |" in targets and "seeds 0-" not in targets
+    assert all(row.count("|") == 5 for row in targets.splitlines() if row.startswith("| "))

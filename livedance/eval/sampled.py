@@ -269,7 +269,7 @@ def sampling_section(
                                 f"skeleton frames (first 4 s), {main_label} vs real")  # fmt: skip
     m, t, wrong = rows[main_label], rows[GROUND_TRUTH], rows[f"{main_label}, wrong song"]
     minutes = (time.perf_counter() - started) / 60
-    span = f"seeds 0-{len(figs) - 1}" if len(figs) > 1 else "seed 0"
+    span = f"seeds 0-{len(figs) - 1}"
 
     def shown(path: str | Path) -> str:
         p = Path(path).resolve()
@@ -298,13 +298,19 @@ def sampling_section(
         "",
         f"### Targets (issue 11), at temperature {temperatures[0]:g}",
         "",
-        f"Seed 0's dances, and the mean (lowest-highest) over {span}'s dances with the number "
-        "of those seeds on which the target is met.",
-        "",
-        f"| measurement | result, seed 0 | {span} | target | seed 0 |",
-        "|---|---|---|---|---|",
     ]
-    rows_t = _targets(m, t, wrong, seed_dist, g, val_div, figs)
+    rows_t = _targets(m, t, wrong, seed_dist, g, val_div, figs if len(figs) > 1 else [])
+    if len(figs) > 1:
+        lines += [
+            f"Seed 0's dances, and the mean (lowest-highest) over {span}'s dances with the "
+            "number of those seeds on which the target is met.",
+            "",
+            f"| measurement | result, seed 0 | {span} | target | seed 0 |",
+            "|---|---|---|---|---|",
+        ]
+    else:  # seed 0 alone: no spread column
+        lines += ["| measurement | result | target | |", "|---|---|---|---|"]
+        rows_t = [r[:2] + r[3:] for r in rows_t]
     lines += ["| " + " | ".join(r) + " |" for r in rows_t]
     lines += ["", "### Genre", ""] + genre_lines(g) + music_genre_lines(dancer, held)
     if base_g is not None:
