@@ -45,16 +45,18 @@ SEEDS = 10  # seeds of the dance (0 .. SEEDS - 1) whose spread the targets table
 GENRE_NAMES = {"C": "cha-cha", "R": "rumba", "T": "tango", "W": "waltz"}
 
 
-def seed_figures(
-    generate, clf, test: list, held: list, reference, names, real: dict
-) -> dict[str, float]:
-    """The targets' figures of one seed's dances (``generate(features) -> joints``): against
-    the real dances' row ``real`` on the test songs, the genre on the ``held`` songs, the
-    switches of the test songs' chains."""
-    fps = reference.fps
-    row = ev.evaluate_dances([generate(s.features) for s in test], test, reference, names)
-    labels = G.classify_dances(clf, [generate(s.features) for s in held])
-    delays = G.chain_delays(clf, test, G.danced_chains(generate), fps)
+TARGETS = {  # issue 11's bound on each figure of ``seed_figures`` that has one
+    "fid": lambda x: x <= 3,
+    "speed": lambda x: 0.85 <= x <= 1.15,
+    "jerk": lambda x: 0.5 <= x <= 2,
+    "div": lambda x: x >= 1,
+    "ratio": lambda x: x >= 1.02,
+}
+
+
+def _figures(row: dict, real: dict, labels: list, held: list, delays: list) -> dict[str, float]:
+    """The targets' figures of one seed: its metrics ``row`` on the test songs against the real
+    dances' ``real``, its genre ``labels`` of the ``held`` songs, its test chains' ``delays``."""
     return {
         "fid": row["FID_k"] / real["FID_k"],
         "speed": row["speed m/s"] / real["speed m/s"],
@@ -68,14 +70,27 @@ def seed_figures(
     }
 
 
-def _spread(figs: list[dict], key: str, fmt: str, unit: str = "", met=None) -> str:
+def seed_figures(
+    generate, clf, test: list, held: list, reference, names, real: dict
+) -> dict[str, float]:
+    """The targets' figures of one seed's dances (``generate(features) -> joints``): against
+    the real dances' row ``real`` on the test songs, the genre on the ``held`` songs, the
+    switches of the test songs' chains."""
+    row = ev.evaluate_dances([generate(s.features) for s in test], test, reference, names)
+    labels = G.classify_dances(clf, [generate(s.features) for s in held])
+    delays = G.chain_delays(clf, test, G.danced_chains(generate), reference.fps)
+    return _figures(row, real, labels, held, delays)
+
+
+def _spread(figs: list[dict], key: str, fmt: str, unit: str = "") -> str:
     """The mean, lowest and highest of ``key`` over the seeds' figures, and on how many seeds
-    the target is met (``met(value)``); empty without figures."""
+    its target (``TARGETS``) is met; empty without figures."""
     if not figs:
         return ""
     v = np.array([f[key] for f in figs])
     lo, hi = format(v.min(), fmt), format(v.max(), fmt)
     out = f"{format(v.mean(), fmt)}{unit} ({lo}-{hi}{unit})"
+    met = TARGETS.get(key)
     if met is not None:
         out += f"; met on {sum(bool(met(x)) for x in v)}"
     return out
@@ -90,8 +105,8 @@ def _targets(
     def ok(flag: bool) -> str:
         return "met" if flag else "not met"
 
-    def sp(key: str, fmt: str, unit: str = "", met=None) -> str:
-        return _spread(figs, key, fmt, unit, met)
+    def sp(key: str, fmt: str, unit: str = "") -> str:
+        return _spread(figs, key, fmt, unit)
 
     def on(key: str) -> str:
         return f"; met on {int(sum(f[key] for f in figs))}" if figs else ""
@@ -107,19 +122,18 @@ def _targets(
     n_chains = len(delays)
     return [
         ["FID_k / real dances' FID_k", f"{fid:.1f}x ({m['FID_k']:.1f} vs {t['FID_k']:.1f})",
-         sp("fid", ".1f", "x", lambda x: x <= 3), "at most 3x", ok(fid <= 3)],
+         sp("fid", ".1f", "x"), "at most 3x", ok(TARGETS["fid"](fid))],
         ["FID_g", f"{m['FID_g']:.1f} (real {t['FID_g']:.1f})", "", "reported", ""],
         ["mean joint speed / real", f"{speed:.2f}x",
-         sp("speed", ".2f", "x", lambda x: 0.85 <= x <= 1.15), "0.85x-1.15x",
-         ok(0.85 <= speed <= 1.15)],
-        ["jerk / real", f"{jerk:.2f}x", sp("jerk", ".2f", "x", lambda x: 0.5 <= x <= 2),
-         "0.5x-2x", ok(0.5 <= jerk <= 2)],
+         sp("speed", ".2f", "x"), "0.85x-1.15x", ok(TARGETS["speed"](speed))],
+        ["jerk / real", f"{jerk:.2f}x", sp("jerk", ".2f", "x"), "0.5x-2x",
+         ok(TARGETS["jerk"](jerk))],
         ["songs differ (diversity / real)", f"{div:.2f}x (the validation songs: {val_div:.2f}x)",
-         sp("div", ".2f", "x", lambda x: x >= 1), "at least 1x", ok(div >= 1)],
+         sp("div", ".2f", "x"), "at least 1x", ok(TARGETS["div"](div))],
         ["the same song, seeds 0 and 1 (kinetic distance)", f"{seed_dist:.2f}", "",
          "two different dances (> 0)", ok(seed_dist > 0)],
         ["scoreRatio a=0.5", f"{m['ratio a=0.5']:.3f} (wrong song {wrong['ratio a=0.5']:.3f})",
-         sp("ratio", ".3f", "", lambda x: x >= 1.02), "at least 1.02", ok(m["ratio a=0.5"] >= 1.02)],
+         sp("ratio", ".3f"), "at least 1.02", ok(TARGETS["ratio"](m["ratio a=0.5"]))],
         ["beat alignment", f"{m['beat align']:.3f} (wrong song {wrong['beat align']:.3f}, "
          f"real {t['beat align']:.3f})", "", "reported", ""],
         ["genre of generated held-out dances", f"{g['generated_accuracy']:.3f} "
@@ -236,9 +250,12 @@ def sampling_section(
     clf = G.fit([q.poses for q in split.train], [q.genre for q in split.train], sk, fps)
     g = genre_report(split.train, held, generate, loso=not clip, switch_also=val, clf=clf)
     figs = []
-    for k in range(seeds if dancer.samples else 0):
-        if k:
-            log(f"seed {k}")
+    if dancer.samples and seeds:  # seed 0's from the section's own rows, labels and dances
+        test_delays = G.chain_delays(clf, list(test), G.danced_chains(generate), fps)
+        figs.append(_figures(rows[main_label], rows[GROUND_TRUTH], g["generated_labels"], held,
+                             test_delays))  # fmt: skip
+    for k in range(1, seeds if dancer.samples else 0):
+        log(f"seed {k}")
         figs.append(seed_figures(lambda f, k=k: generate(f, k), clf, list(test), held,
                                  reference, names, rows[GROUND_TRUTH]))  # fmt: skip
     base_g = None

@@ -670,15 +670,13 @@ def train_model(
             contexts + [c for c, _ in more],
             labels + [names.index(g) for _, g in more],
             len(names),
-            prior=genre_prior_bias(labels, len(names), cfg.genre_prior)
-            if cfg.genre_prior
-            else None,
+            prior=genre_prior_bias(labels, len(names), cfg.genre_prior),  # 0: adds -0.0, exactly
         )
         with torch.no_grad():
             for buf, value in zip(("genre_w", "genre_b", "genre_mean", "genre_std"), est):
                 getattr(model, buf).copy_(torch.from_numpy(value))
             if model_config.piece_song:  # how each training song sounds (the song prior)
-                songs = song_contexts([d.features[:, F : F + C].numpy() for d in tr], *est[2:])
+                songs = song_contexts(contexts, *est[2:])
                 model.song_context.copy_(torch.from_numpy(songs))
     if model_config.pieces:  # the codebook of motion pieces, from the train songs only
         _check_piece_training(cfg, model_config)
