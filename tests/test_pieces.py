@@ -17,9 +17,11 @@ from livedance.model.pieces import (
     draw_piece,
     fade,
     fit_pieces,
+    genre_pace_references,
     join_mask,
     pace_reference,
     pace_speed,
+    pace_targets,
     pace_weights,
     piece_genres,
     piece_speeds,
@@ -271,16 +273,18 @@ def genre_piece_model(
     S: int = 4,
     pace: float = 0.0,
     next: float = 0.0,
+    pace_genre: float = 0.0,
 ) -> DanceModel:
     """A small piece model with the genre prior at ``weight``, the song prior at ``song`` (``S``
-    songs), the pace prior at ``pace`` and the transition prior at ``next``, its tables and songs
-    drawn at random."""
+    songs), the pace prior at ``pace`` (its genre's reference at ``pace_genre``) and the
+    transition prior at ``next``, its tables and songs drawn at random."""
     torch.manual_seed(0)
     cfg = ModelConfig(arch="lstm-sa", n_features=28, pose_dim=P, hidden=8, lookback=3,
                       context=4, context_means=True, genre_input=G, pieces=6, piece_length=3,
                       piece_fade=6.0, piece_members=2, piece_genre=weight, piece_song=song,
                       piece_songs=S if song else 0, piece_pace=pace, piece_pace_tau=5.0,
-                      piece_pace_band=0.1, piece_next=next)  # fmt: skip
+                      piece_pace_band=0.1, piece_next=next, piece_pace_genre=pace_genre,
+                      piece_pace_genre_tau=10.0)  # fmt: skip
     model = DanceModel(cfg).eval()
     rng = np.random.default_rng(2)
     with torch.no_grad():
@@ -299,6 +303,8 @@ def genre_piece_model(
             model.piece_speed.copy_(torch.from_numpy(piece_speeds(model.piece_book.numpy(), 2,
                                                                   weights)))  # fmt: skip
             model.pace_ref.fill_(0.3)
+        if pace_genre:  # one genre at half the data's pace, one at twice it, one as the data
+            model.pace_genre_ref.copy_(torch.tensor([0.15, 0.6, 0.3]))
         if next:
             ahead = 4.0 * np.roll(np.eye(6), 1, axis=1)  # each piece is followed by the next
             model.piece_next.copy_(torch.from_numpy(rng.normal(size=(6, 6)) + ahead))
@@ -440,6 +446,51 @@ def test_the_pace_prior_lowers_fast_pieces_after_a_fast_run_and_slow_after_a_slo
         ModelConfig(pieces=4, piece_pace=1.0, piece_pace_tau=0.5)
 
 
+def test_the_pace_prior_can_hold_the_pace_of_the_genre_the_music_has_been_heard_as() -> None:
+    names = pose_channel_names(DWM23)
+    w = pace_weights(names, np.zeros(P), np.ones(P))
+    slow, fast = wavy(40, 0.02, 0), wavy(40, 0.2, 1)
+    known = [np.ones((40, P), bool)] * 3
+    refs = genre_pace_references([slow, fast, slow], known, [0, 2, 0], 4, w)
+    assert refs.dtype == np.float32 and refs.shape == (4,)
+    assert refs[0] == pytest.approx(pace_reference([slow], known[:1], w), rel=1e-6)
+    assert refs[2] == pytest.approx(pace_reference([fast], known[:1], w), rel=1e-6)
+    every = pace_reference([slow, fast, slow], known, w)  # a genre with no dance: all of them
+    assert refs[1] == pytest.approx(every, rel=1e-6) and refs[3] == refs[1]
+    base, genre_refs = np.float32([0.3]), np.float32([0.3, 0.15, 0.6])
+    np.testing.assert_allclose(pace_targets(base, genre_refs, 0.0), 0.3, rtol=1e-6)
+    # a genre slower than the data is held to its own pace, a faster one to the data's
+    np.testing.assert_allclose(pace_targets(base, genre_refs, 1.0), [0.3, 0.15, 0.3], rtol=1e-6)
+    np.testing.assert_allclose(pace_targets(base, genre_refs, 0.5),
+                               [0.3, 0.3 / math.sqrt(2), 0.3], rtol=1e-6)  # fmt: skip
+
+    model = genre_piece_model(0.0, pace=4.0, pace_genre=1.0)  # band 0.1; genres at 0.5, 2, 1x
+    speed = model.piece_speed
+    pace = torch.tensor([0.6, 0.3, 0.3])  # twice the data's pace, then the data's: ...
+    avg = torch.tensor([[0.3, 0.5, 0.2], [0.6, 0.1, 0.3], [0.2, 0.3, 0.5]])
+    bias = model._pace_bias(pace, avg)
+    assert torch.equal(bias[2], torch.zeros(6))  # ... as the data's genre's: let be
+    over = math.log(2.0) - 0.1
+    # the fast genre at its own pace is held back to the data's, as with no genre
+    torch.testing.assert_close(bias[0], -4.0 * over * speed)
+    assert torch.equal(model._pace_bias(pace[1:2], avg[:1]), torch.zeros(1, 6))
+    torch.testing.assert_close(bias[1], -4.0 * over * speed)  # the slow genre: faster lowered
+    a = math.exp(-1.0 / 10.0)  # the steady reading, over 10 frames, from none
+    st = model.init_state(2)
+    assert torch.equal(st["genre_avg"], torch.zeros(2, 3))
+    p = torch.tensor([[0.2, 0.7, 0.1], [0.6, 0.1, 0.3]])
+    torch.testing.assert_close(model._genre_avg(st["genre_avg"], p), (1 - a) * p)
+    with pytest.raises(ValueError, match="piece_pace_genre needs"):
+        ModelConfig(pieces=4, genre_input=2, context=2, piece_pace_genre=0.5)  # no pace prior
+    with pytest.raises(ValueError, match="piece_pace_genre needs"):
+        ModelConfig(pieces=4, piece_pace=1.0, piece_pace_genre=0.5)  # no genre estimator
+    with pytest.raises(ValueError, match="in 0..1"):
+        ModelConfig(pieces=4, genre_input=2, context=2, piece_pace=1.0, piece_pace_genre=1.5)
+    with pytest.raises(ValueError, match="at least 1"):
+        ModelConfig(pieces=4, genre_input=2, context=2, piece_pace=1.0, piece_pace_genre=0.5,
+                    piece_pace_genre_tau=0.0)  # fmt: skip
+
+
 def test_window_starts_are_the_first_frames_of_the_known_windows() -> None:
     poses = wavy(30, 0.1, 0)
     known = np.ones((30, P), bool)
@@ -498,10 +549,11 @@ def test_the_compiled_step_draws_with_the_priors_as_the_torch_step(temperature) 
     ctx = ContextState(context_indices(FeatureConfig().names), 4, 28)
     music = torch.from_numpy(np.stack([np.concatenate([f, ctx.update(f)]) for f in feats]))
     runs = {}
-    combos = ((0, 0, 0, 0), (3, 0, 0, 0), (0, 3, 0, 0), (3, 2, 0, 0), (0, 0, 5, 0), (3, 2, 20, 0),
-              (0, 0, 0, 8), (3, 2, 20, 4))  # fmt: skip
-    for weight, song, pace, nxt in combos:
-        model = genre_piece_model(weight, song=song, pace=pace, next=nxt)
+    combos = ((0, 0, 0, 0, 0), (3, 0, 0, 0, 0), (0, 3, 0, 0, 0), (3, 2, 0, 0, 0), (0, 0, 5, 0, 0),
+              (3, 2, 20, 0, 0), (0, 0, 0, 8, 0), (3, 2, 20, 4, 0), (0, 0, 5, 0, 1),
+              (3, 2, 20, 4, 1))  # fmt: skip
+    for weight, song, pace, nxt, pg in combos:
+        model = genre_piece_model(weight, song=song, pace=pace, next=nxt, pace_genre=pg)
         with torch.no_grad():  # livelier logits than the initial ones, so that the draws vary
             model.head.weight.mul_(5.0)
             if song:  # songs that sound as the stream does at four moments: it nears each
@@ -523,13 +575,18 @@ def test_the_compiled_step_draws_with_the_priors_as_the_torch_step(temperature) 
         np.testing.assert_allclose(out, np.stack(ref), rtol=1e-4, atol=1e-4)
         if pace:  # the average pace, frame after frame, as the torch step keeps it
             assert float(st.pace[0]) == pytest.approx(float(s["pace"][0]), rel=1e-4)
-        runs[weight, song, pace, nxt] = out
-    for priors in ((3, 0, 0, 0), (0, 3, 0, 0), (3, 2, 0, 0), (0, 0, 5, 0), (0, 0, 0, 8)):
-        assert not np.array_equal(runs[0, 0, 0, 0], runs[priors])  # each prior changes the pieces
-    assert not np.array_equal(runs[3, 0, 0, 0], runs[3, 2, 0, 0])
+        if pg:  # ... and the steady genre reading
+            np.testing.assert_allclose(st.genre_avg, s["genre_avg"][0].numpy(), rtol=1e-4)
+            assert st.genre_avg.sum() > 0.5
+        runs[weight, song, pace, nxt, pg] = out
+    for priors in ((3, 0, 0, 0, 0), (0, 3, 0, 0, 0), (3, 2, 0, 0, 0), (0, 0, 5, 0, 0),
+                   (0, 0, 0, 8, 0)):  # fmt: skip
+        assert not np.array_equal(runs[0, 0, 0, 0, 0], runs[priors])  # each prior changes pieces
+    assert not np.array_equal(runs[3, 0, 0, 0, 0], runs[3, 2, 0, 0, 0])
     if temperature:  # all together (the likeliest piece can stay the genre's and song's)
-        assert not np.array_equal(runs[3, 2, 0, 0], runs[3, 2, 20, 0])
-        assert not np.array_equal(runs[3, 2, 20, 0], runs[3, 2, 20, 4])
+        assert not np.array_equal(runs[0, 0, 5, 0, 0], runs[0, 0, 5, 0, 1])  # the genre's pace
+        assert not np.array_equal(runs[3, 2, 0, 0, 0], runs[3, 2, 20, 0, 0])
+        assert not np.array_equal(runs[3, 2, 20, 0, 0], runs[3, 2, 20, 4, 0])
 
 
 def test_piece_training_learns_the_pieces_and_its_dancer_is_seeded(tmp_path: Path) -> None:
@@ -584,13 +641,15 @@ def test_piece_training_stores_the_prior_tables_and_the_priors_leave_training_al
         mc = ModelConfig(n_features=28, pose_dim=P, hidden=16, lookback=3, pieces=6,
                          piece_length=4, piece_fade=10.0, context=4, context_means=True,
                          genre_input=2, piece_genre=weight, piece_song=song,
-                         piece_pace=song, piece_next=song)  # fmt: skip
+                         piece_pace=song, piece_next=song,
+                         piece_pace_genre=song / 3)  # fmt: skip
         torch.manual_seed(0)
         runs[song] = train_model(seqs[:3], seqs[3:], mc, tiny_train(epochs=3, **off), DWM23,
                                  progress=False)  # fmt: skip
     a, b = runs[0.0].model.state_dict(), runs[1.5].model.state_dict()
     assert set(b) - set(a) == {"piece_genre", "piece_song", "song_context", "piece_speed",
-                               "pace_weights", "pace_ref", "piece_next"}  # fmt: skip
+                               "pace_weights", "pace_ref", "piece_next",
+                               "pace_genre_ref"}  # fmt: skip
     for k in a:  # the priors act in the live step only: training gives the same weights
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
     res = runs[1.5]
@@ -610,6 +669,12 @@ def test_piece_training_stores_the_prior_tables_and_the_priors_leave_training_al
         [d.poses.numpy() for d in prepared], [d.mask.numpy() for d in prepared], pw
     )
     assert float(b["pace_ref"][0]) == pytest.approx(ref, rel=1e-6)  # the training dances' pace
+    genres = [["R", "W"].index(s.genre) for s in seqs[:3]]  # each genre's dances' pace
+    np.testing.assert_array_equal(
+        b["pace_genre_ref"].numpy(),
+        genre_pace_references([d.poses.numpy() for d in prepared],
+                              [d.mask.numpy() for d in prepared], genres, 2, pw),
+    )  # fmt: skip
     np.testing.assert_array_equal(b["piece_speed"].numpy(),
                                   piece_speeds(b["piece_book"].numpy(), 1, pw))  # fmt: skip
     poses, masks = [d.poses.numpy() for d in prepared], [d.mask.numpy() for d in prepared]

@@ -85,6 +85,16 @@ class ModelConfig:
     #   only, as piece_genre
     piece_pace_tau: float = 50.0  # frames: the time constant of the pace's average
     piece_pace_band: float = 0.3  # the log ratio of the pace to the data's it lets be
+    piece_pace_genre: float = 0.0  # with piece_pace and genre_input, 0..1: the pace prior's
+    #   reference moves towards the mean pace of the training dances of the genre that the music
+    #   genre estimator has named over the last seconds (its probabilities averaged over
+    #   piece_pace_genre_tau frames: a steady reading, not the frame's), where that genre is
+    #   slower than the training dances on average, so that a waltz is held near a waltz's pace
+    #   (a faster genre keeps the training dances' reference). The log reference is log pace_ref
+    #   plus this times min(log pace_genre_ref[genre] - log pace_ref, 0): 1, the genre's pace
+    #   (the pace_genre_ref buffer); 0, the training dances' (off). In the live step only, as
+    #   piece_genre (pieces.pace_targets)
+    piece_pace_genre_tau: float = 250.0  # frames: the time constant of that steady reading
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHS:
@@ -116,13 +126,15 @@ class ModelConfig:
             or min(self.piece_genre, self.piece_song, self.piece_pace, self.piece_pace_band) < 0
             or self.piece_next < 0
             or not (self.piece_pace_tau >= 1)
+            or not (0.0 <= self.piece_pace_genre <= 1.0)
+            or not (self.piece_pace_genre_tau >= 1)
             or not (self.piece_temperature > 0)
         ):
             raise ValueError(
                 "pieces, piece_fade, piece_match, piece_velocity, piece_genre, piece_song, "
                 "piece_songs, piece_pace, piece_pace_band and piece_next must not be negative, "
-                "piece_length "
-                "and piece_pace_tau must be at least 1, and piece_temperature above 0"
+                "piece_length, piece_pace_tau and piece_pace_genre_tau must be at least 1, "
+                "piece_pace_genre in 0..1, and piece_temperature above 0"
             )
         if self.pieces and (
             self.arch not in ("lstm-sa", "lstm", "am")
@@ -139,6 +151,8 @@ class ModelConfig:
             raise ValueError("piece_song needs a piece head (pieces) and genre_input")
         if self.piece_pace and not self.pieces:
             raise ValueError("piece_pace needs a piece head (pieces)")
+        if self.piece_pace_genre and not (self.piece_pace and self.genre_input):
+            raise ValueError("piece_pace_genre needs the pace prior (piece_pace) and genre_input")
         if self.piece_next and not self.pieces:
             raise ValueError("piece_next needs a piece head (pieces)")
         if self.arch == "cnn" and self.lookback - self.cnn_layers * (self.kernel - 1) < 1:

@@ -32,6 +32,7 @@ import numpy as np
 
 from livedance.features import FeatureConfig
 from livedance.model.config import ModelConfig
+from livedance.model.pieces import pace_targets
 from livedance.model.sampling import CONTEXT_TAU, context_indices, context_lags, stream_key
 
 FAST_ARCHS: tuple[str, ...] = ("lstm-sa", "lstm", "am")
@@ -78,6 +79,8 @@ def weight_shapes(cfg: ModelConfig) -> dict[str, tuple[int, ...]]:
             shapes.update(song_context=(cfg.piece_songs, cfg.context_dim))
         if cfg.piece_pace:
             shapes.update(piece_speed=(cfg.pieces,), pace_weights=(3, P), pace_ref=(1,))
+        if cfg.piece_pace_genre:
+            shapes["pace_genre_ref"] = (cfg.genre_input,)
         if cfg.piece_next:
             shapes.update(piece_next=(cfg.pieces, cfg.pieces))
     if cfg.genres:
@@ -133,6 +136,7 @@ class FastState:
         self.piece_off = np.zeros(P, np.float32)  # ... and the join offset
         self.piece_vel = np.zeros(P, np.float32)  # ... and the last frame-to-frame change
         self.pace = fs.pace_ref.copy()  # ... and the pace prior's average pace: the data's
+        self.genre_avg = np.zeros(len(fs.pace_targets), np.float32)  # ... the steady genre
         C, NL = len(fs.ctx_ch), len(fs.ctx_lags)
         self.ctx_mean = np.zeros(C)  # the music context: weighted means, variances ...
         self.ctx_var = np.zeros(C)
@@ -226,6 +230,12 @@ class FastStep:
         self.piece_speed = _f32(w("piece_speed")) if pace else np.zeros(0, np.float32)
         self.pace_weights = _f32(w("pace_weights")) if pace else np.zeros((3, 0), np.float32)
         self.pace_ref = _f32(w("pace_ref")) if pace else np.ones(1, np.float32)
+        self.pace_targets = (  # (G,): the pace prior's reference while each genre is named
+            pace_targets(self.pace_ref, w("pace_genre_ref"), cfg.piece_pace_genre)
+            if cfg.piece_pace_genre
+            else np.zeros(0, np.float32)
+        )
+        self.pace_genre_a = float(np.float32(math.exp(-1.0 / cfg.piece_pace_genre_tau)))
         if cfg.pieces:
             self.book = _f32(w("piece_book"))  # (Q, length + 1, P)
             self.piece_fade = _f32(w("piece_fade"))  # (length,)
@@ -333,6 +343,9 @@ class FastStep:
             self.pace_band,
             self.pace_a,
             st.pace,
+            self.pace_targets,
+            self.pace_genre_a,
+            st.genre_avg,
             self.piece_next,
             self.piece_next_w,
         )

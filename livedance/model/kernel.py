@@ -343,6 +343,9 @@ def run_frames(
     pace_band,
     pace_a,
     pace,
+    ptarget,
+    pgenre_a,
+    gavg,
     pnext,
     piece_next_w,
 ):
@@ -415,6 +418,10 @@ def run_frames(
             rng[1] += np.uint64(1)
             u = 0.5 * (1.0 + math.erf(zs[0] / np.sqrt(2.0)))
             tp = np.float64(temp[0]) * piece_temp
+            if ptarget.shape[0] > 0:  # the steady genre reading of the pace prior, every frame
+                ga = np.float32(pgenre_a)
+                for g in range(G):
+                    gavg[g] = ga * gavg[g] + (np.float32(1.0) - ga) * gp[g]
             if piece_genre_w > 0.0 and pst[1] == 0:  # the genre prior, as DanceModel.step
                 named = 0  # the genre the music estimator names
                 for g in range(1, G):
@@ -429,7 +436,14 @@ def run_frames(
                 for i in range(Q):
                     yr[i] += psong[i, near] * ws
             if piece_pace_w > 0.0 and pst[1] == 0:  # the pace prior, as DanceModel.step
-                lr = np.float32(np.log(pace[0] / pace_ref[0]))
+                ref = pace_ref[0]
+                if ptarget.shape[0] > 0:  # the reference of the genre the reading names most
+                    steady = 0
+                    for g in range(1, G):
+                        if gavg[g] > gavg[steady]:
+                            steady = g
+                    ref = ptarget[steady]
+                lr = np.float32(np.log(pace[0] / ref))
                 over = max(abs(lr) - np.float32(pace_band), np.float32(0.0))
                 wo = np.float32(piece_pace_w) * (over if lr > 0 else -over)
                 for i in range(Q):

@@ -40,7 +40,7 @@ from torch import Tensor, nn
 from torch.nn import functional as F
 
 from livedance.model.config import ARCHS, ModelConfig
-from livedance.model.pieces import draw_piece, fade
+from livedance.model.pieces import draw_piece, fade, pace_targets
 from livedance.model.sampling import (
     LOG_SIGMA_MAX,
     LOG_SIGMA_MIN,
@@ -228,6 +228,8 @@ class DanceModel(nn.Module):
                     self.register_buffer("piece_speed", torch.zeros(cfg.pieces))
                     self.register_buffer("pace_weights", torch.zeros(3, cfg.pose_dim))
                     self.register_buffer("pace_ref", torch.ones(1))
+                if cfg.piece_pace_genre:  # ... and each genre's dances' (set by training)
+                    self.register_buffer("pace_genre_ref", torch.ones(cfg.genre_input))
         elif cfg.arch == "sa":
             self.embed = nn.Linear(n_in, H)
             self.pos = nn.Parameter(torch.randn(cfg.lookback, H) * 0.02)
@@ -262,6 +264,8 @@ class DanceModel(nn.Module):
                 st["piece_vel"] = torch.zeros(batch, cfg.pose_dim, device=dev)  # last change
                 if cfg.piece_pace:  # the pace prior's average pace: the data's to start with
                     st["pace"] = self.pace_ref.expand(batch).clone()
+                if cfg.piece_pace_genre:  # ... and the steady genre reading: none yet
+                    st["genre_avg"] = torch.zeros(batch, cfg.genre_input, device=dev)
         elif cfg.arch == "sa":
             st["window"] = torch.zeros(batch, cfg.lookback, cfg.hidden, device=dev)
         else:
@@ -422,16 +426,31 @@ class DanceModel(nn.Module):
         w = torch.tensor(self.config.piece_next, dtype=row.dtype)
         return torch.where((piece >= 0).unsqueeze(1), row * w, torch.zeros_like(row))
 
-    def _pace_bias(self, pace: Tensor) -> Tensor:
+    def _pace_bias(self, pace: Tensor, genre_avg: Tensor | None = None) -> Tensor:
         """(B, Q) float32: the pace prior at a draw, from the stream's average pace (B,): minus
-        ``piece_pace`` times the log ratio of the pace to the training dances' (``pace_ref``)
-        beyond the band (0 inside it) times each piece's centred log speed, as the compiled
-        step."""
+        ``piece_pace`` times the log ratio of the pace to the training dances' (``pace_ref``;
+        with ``piece_pace_genre``, the reference of the genre ``genre_avg`` (B, G) names most:
+        ``pieces.pace_targets``) beyond the band (0 inside it) times each piece's centred log
+        speed, as the compiled step."""
         cfg = self.config
-        r = torch.log(pace / self.pace_ref)  # (B,)
+        ref = self.pace_ref
+        if cfg.piece_pace_genre:
+            targets = pace_targets(
+                self.pace_ref.numpy(), self.pace_genre_ref.numpy(), cfg.piece_pace_genre
+            )
+            ref = torch.from_numpy(targets)[genre_avg.argmax(1)]  # (B,)
+        r = torch.log(pace / ref)  # (B,)
         over = torch.clamp(r.abs() - cfg.piece_pace_band, min=0.0) * torch.sign(r)
         w = torch.tensor(cfg.piece_pace, dtype=pace.dtype)
         return -(w * over).unsqueeze(1) * self.piece_speed.unsqueeze(0)
+
+    def _genre_avg(self, avg: Tensor, genre_p: Tensor) -> Tensor:
+        """The steady genre reading (B, G) after a frame whose genre probabilities are
+        ``genre_p``: an exponential average with ``piece_pace_genre_tau`` frames, from zeros (so
+        the genre it names most is the same as after dividing by the weights), as the compiled
+        step."""
+        a = torch.tensor(math.exp(-1.0 / self.config.piece_pace_genre_tau), dtype=avg.dtype)
+        return a * avg + (1.0 - a) * genre_p
 
     def _pace(self, pace: Tensor, change: Tensor, frame: Tensor) -> Tensor:
         """The average pace (B,) after ``frame`` (B, P), whose change from the frame before is
@@ -443,18 +462,21 @@ class DanceModel(nn.Module):
         speed = torch.sqrt((moved * moved).sum(1) + (step * step).sum(1))
         return a * pace + (1.0 - a) * speed
 
-    def _priors(self, y: Tensor, music: Tensor, genre_p: Tensor | None, old: State) -> Tensor:
+    def _priors(
+        self, y: Tensor, music: Tensor, genre_p: Tensor | None, old: State, new: State
+    ) -> Tensor:
         """The logits (B, Q) of a draw with the priors of the live step added, in the compiled
         step's order: the genre prior (pieces of the music's genre), the song prior (of the
-        nearest-sounding training song), the pace prior (against long fast or slow runs) and
-        the transition prior (as the dances go on)."""
+        nearest-sounding training song), the pace prior (against long fast or slow runs; its
+        genre's reference from the steady reading of ``new``, this frame's) and the transition
+        prior (as the dances go on)."""
         cfg = self.config
         if cfg.piece_genre:
             y = y + self._genre_bias(genre_p)
         if cfg.piece_song:
             y = y + self._song_bias(music)
         if cfg.piece_pace:
-            y = y + self._pace_bias(old["pace"])
+            y = y + self._pace_bias(old["pace"], new.get("genre_avg"))
         if cfg.piece_next:
             y = y + self._next_bias(old["piece"])
         return y
@@ -665,8 +687,10 @@ class DanceModel(nn.Module):
         y, state = self._step(music, prev, state, genre_p)
         if self.config.pieces:
             u = draws[0] if draws is not None else None
+            if self.config.piece_pace_genre:
+                state["genre_avg"] = self._genre_avg(old["genre_avg"], genre_p)
             if bool((old["piece_at"] == 0).any()):  # a draw: the priors (live only) on the logits
-                y = self._priors(y, music, genre_p, old)
+                y = self._priors(y, music, genre_p, old, state)
             y = self._play(y, prev, old, state, temperature, u)
             if self.config.piece_pace:
                 state["pace"] = self._pace(old["pace"], state["piece_vel"], state["prev"])

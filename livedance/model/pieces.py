@@ -284,15 +284,45 @@ def pace_reference(poses: list[np.ndarray], masks: list[np.ndarray], weights: np
     return total / n
 
 
+def genre_pace_references(
+    poses: list[np.ndarray], masks: list[np.ndarray], genres: list[int], n_genres: int,
+    weights: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """(G,) float32: ``pace_reference`` of the training dances of each genre (``genres[i]`` is
+    dance i's), the mean pace of all of them for a genre without a dance."""
+    every = pace_reference(poses, masks, weights)
+    out = np.full(n_genres, every, np.float64)
+    for g in range(n_genres):
+        mine = [i for i, k in enumerate(genres) if k == g]
+        if mine:
+            out[g] = pace_reference([poses[i] for i in mine], [masks[i] for i in mine], weights)
+    return out.astype(np.float32)
+
+
+def pace_targets(pace_ref: np.ndarray, genre_refs: np.ndarray, weight: float) -> np.ndarray:
+    """(G,) float32: the pace prior's reference while each genre is named (``piece_pace_genre``
+    at ``weight``): exp(log pace_ref + weight min(log genre_refs - log pace_ref, 0)). A genre
+    slower than the training dances on average is held near its own pace; a faster one at the
+    training dances' (pace_ref), as with no genre: with the fast genres' own references the
+    long streams ran above 2x of the data's mean joint speed in 51 of 3540 10-s windows over
+    ten seeds, against 1 with this ceiling and 6 with no genre (models/README.md, "The pace of
+    the genre heard"). The compiled step and the torch step both read these numbers."""
+    base = np.log(np.float64(np.asarray(pace_ref, np.float64).reshape(-1)[0]))
+    logs = np.log(np.asarray(genre_refs, np.float64))
+    return np.exp(base + float(weight) * np.minimum(logs - base, 0.0)).astype(np.float32)
+
+
 __all__ = [
     "JOIN_FREE",
     "draw_piece",
     "fade",
     "fit_pieces",
+    "genre_pace_references",
     "join_mask",
     "pace_reference",
     "pace_weights",
     "pace_speed",
+    "pace_targets",
     "piece_genres",
     "piece_speeds",
     "piece_transitions",

@@ -56,6 +56,7 @@ from livedance.model.network import (
 )
 from livedance.model.pieces import (
     fit_pieces,
+    genre_pace_references,
     join_mask,
     pace_reference,
     pace_weights,
@@ -713,6 +714,10 @@ def train_model(
                 model.piece_speed.copy_(torch.from_numpy(speeds))
                 model.pace_weights.copy_(torch.from_numpy(pw))
                 model.pace_ref.fill_(pace_reference(poses, masks, pw))
+            if model_config.piece_pace_genre:  # ... and each genre's dances' pace
+                genres = [names.index(d.genre) for d in tr]
+                refs = genre_pace_references(poses, masks, genres, len(names), pw)
+                model.pace_genre_ref.copy_(torch.from_numpy(refs))
     model.train()
     bone_loss = BoneLoss(skeleton, norm)
     rhythm_loss = RhythmLoss(skeleton, norm, cfg.rhythm_lag)
