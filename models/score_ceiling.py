@@ -25,7 +25,7 @@ dances. Four measurements, on the 6 test songs:
    and the onset strength: the correlation, the most that any beat-locked motion could share
    with that dance.
 
-About two minutes on two cores.
+About 40 s on two cores.
 """
 
 from __future__ import annotations
@@ -141,9 +141,11 @@ def real_controls(train, test) -> None:
 
 
 def steered(dancer, seq, seed: int, env: np.ndarray | None, weight: float, band: float):
-    """The dance of ``seq``'s music with the pace prior's reference following ``env``."""
+    """The dance of ``seq``'s music with the pace prior's reference following ``env`` (the
+    reference of every genre too, where the model has one per genre: ``piece_pace_genre``)."""
     fast = dancer.fast
     ref, w0, b0 = float(fast.pace_ref[0]), fast.piece_pace_w, fast.pace_band
+    targets = fast.pace_targets.copy()
     fast.piece_pace_w, fast.pace_band = weight, band
     dancer.reset(seed)
     out = []
@@ -151,9 +153,11 @@ def steered(dancer, seq, seed: int, env: np.ndarray | None, weight: float, band:
         for t in range(0, len(seq.features), CHUNK):
             if env is not None:
                 fast.pace_ref[0] = np.float32(ref * env[min(t, len(env) - 1)])
+                fast.pace_targets[:] = fast.pace_ref[0]
             out.append(dancer.run(seq.features[t : t + CHUNK])[0])
     finally:
         fast.pace_ref[0], fast.piece_pace_w, fast.pace_band = ref, w0, b0
+        fast.pace_targets[:] = targets
     return np.concatenate(out)
 
 
@@ -167,7 +171,7 @@ def steering(model: Path, fit: EnvelopeFit, test) -> None:
           "| M2 |")  # fmt: skip
     print("|---|---|---|---:|")
     for label, envs, weight, bnd in (
-        ("the training dances' mean (as shipped)", None, w, band),
+        ("the checkpoint's own (as shipped)", None, w, band),
         ("the real dance's own envelope (oracle)", "own", 20.0, 0.0),
         ("the real dance's own envelope (oracle)", "own", 50.0, 0.0),
         ("the envelope predicted from the music", "music", 20.0, 0.0),

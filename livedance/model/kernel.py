@@ -263,6 +263,16 @@ def _genre(ctx, gw, gb, gm, gs, out):
         out[g] /= tot
 
 
+@_jit_inlined
+def _first_max(v, n):
+    """The index of the largest of ``v[:n]`` (the first of equals)."""
+    best = 0
+    for g in range(1, n):
+        if v[g] > v[best]:
+            best = g
+    return best
+
+
 @_jit
 def _nearest_song(ctx, gm, gs, song_ctx):
     """The row of ``song_ctx`` (S, C) nearest the context normalised as the genre estimator's
@@ -423,10 +433,7 @@ def run_frames(
                 for g in range(G):
                     gavg[g] = ga * gavg[g] + (np.float32(1.0) - ga) * gp[g]
             if piece_genre_w > 0.0 and pst[1] == 0:  # the genre prior, as DanceModel.step
-                named = 0  # the genre the music estimator names
-                for g in range(1, G):
-                    if gp[g] > gp[named]:
-                        named = g
+                named = _first_max(gp, G)  # the genre the music estimator names
                 wg = np.float32(piece_genre_w)
                 for i in range(Q):
                     yr[i] += pgenre[i, named] * wg
@@ -438,11 +445,7 @@ def run_frames(
             if piece_pace_w > 0.0 and pst[1] == 0:  # the pace prior, as DanceModel.step
                 ref = pace_ref[0]
                 if ptarget.shape[0] > 0:  # the reference of the genre the reading names most
-                    steady = 0
-                    for g in range(1, G):
-                        if gavg[g] > gavg[steady]:
-                            steady = g
-                    ref = ptarget[steady]
+                    ref = ptarget[_first_max(gavg, G)]
                 lr = np.float32(np.log(pace[0] / ref))
                 over = max(abs(lr) - np.float32(pace_band), np.float32(0.0))
                 wo = np.float32(piece_pace_w) * (over if lr > 0 else -over)

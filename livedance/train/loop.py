@@ -637,6 +637,7 @@ def train_model(
     va = prepare(val, norm, skeleton, model_config.context, model_config.context_means)
     genre_ids = None
     names = sorted({d.genre for d in tr})
+    genre_of = [names.index(d.genre) for d in tr]  # each training dance's genre, by index
     for key in ("genres", "genre_input"):
         n = getattr(model_config, key)
         if n and n != len(names):
@@ -649,9 +650,7 @@ def train_model(
     critic = None
     if cfg.style_weight > 0:
         critic = StyleCritic(skeleton, norm.pose_std, cfg.chunk, len(names))
-        fitted = critic.fit(
-            [d.poses for d in tr], [d.mask for d in tr], [names.index(d.genre) for d in tr]
-        )
+        fitted = critic.fit([d.poses for d in tr], [d.mask for d in tr], genre_of)
         if progress:
             print(f"style critic: {fitted:.3f} of the training songs' windows named right")
     val_len = min(cfg.final_schedule()[0] * 4, max((len(d.poses) for d in va), default=0))
@@ -665,13 +664,12 @@ def train_model(
     if model_config.genre_input:  # the fixed music genre estimator, from the train songs only
         F, C = model_config.n_features, model_config.context_dim
         contexts = [d.features[:, F : F + C].numpy() for d in tr]
-        labels = [names.index(d.genre) for d in tr]
         more = stretched_contexts(tr, cfg.genre_stretch, norm, model_config)
         est = fit_genre_estimator(
             contexts + [c for c, _ in more],
-            labels + [names.index(g) for _, g in more],
+            genre_of + [names.index(g) for _, g in more],
             len(names),
-            prior=genre_prior_bias(labels, len(names), cfg.genre_prior),  # 0: adds -0.0, exactly
+            prior=genre_prior_bias(genre_of, len(names), cfg.genre_prior),  # 0: adds -0.0, exactly
         )
         with torch.no_grad():
             for buf, value in zip(("genre_w", "genre_b", "genre_mean", "genre_std"), est):
@@ -699,8 +697,7 @@ def train_model(
             if model_config.piece_genre or model_config.piece_song or model_config.piece_next:
                 labels = window_pieces(book, model_config.piece_members, poses, masks)
             if model_config.piece_genre:  # how typical each piece is of each genre (the prior)
-                genres = [names.index(d.genre) for d in tr]
-                table = piece_genres(labels, genres, len(names), Q)
+                table = piece_genres(labels, genre_of, len(names), Q)
                 model.piece_genre.copy_(torch.from_numpy(table))
             if model_config.piece_song:  # ... and of each training song (the song prior)
                 table = piece_genres(labels, [*range(len(tr))], len(tr), Q)
@@ -715,8 +712,7 @@ def train_model(
                 model.pace_weights.copy_(torch.from_numpy(pw))
                 model.pace_ref.fill_(pace_reference(poses, masks, pw))
             if model_config.piece_pace_genre:  # ... and each genre's dances' pace
-                genres = [names.index(d.genre) for d in tr]
-                refs = genre_pace_references(poses, masks, genres, len(names), pw)
+                refs = genre_pace_references(poses, masks, genre_of, len(names), pw)
                 model.pace_genre_ref.copy_(torch.from_numpy(refs))
     model.train()
     bone_loss = BoneLoss(skeleton, norm)
