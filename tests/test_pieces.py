@@ -17,6 +17,7 @@ from livedance.model.pieces import (
     draw_piece,
     fade,
     fit_pieces,
+    genre_leans,
     genre_pace_references,
     join_mask,
     pace_reference,
@@ -274,17 +275,20 @@ def genre_piece_model(
     pace: float = 0.0,
     next: float = 0.0,
     pace_genre: float = 0.0,
+    hold: float = 0.0,
 ) -> DanceModel:
-    """A small piece model with the genre prior at ``weight``, the song prior at ``song`` (``S``
-    songs), the pace prior at ``pace`` (its genre's reference at ``pace_genre``) and the
-    transition prior at ``next``, its tables and songs drawn at random."""
+    """A small piece model with the genre prior at ``weight`` (its hold at ``hold``), the song
+    prior at ``song`` (``S`` songs), the pace prior at ``pace`` (its genre's reference at
+    ``pace_genre``) and the transition prior at ``next``, its tables and songs drawn at
+    random."""
     torch.manual_seed(0)
     cfg = ModelConfig(arch="lstm-sa", n_features=28, pose_dim=P, hidden=8, lookback=3,
                       context=4, context_means=True, genre_input=G, pieces=6, piece_length=3,
                       piece_fade=6.0, piece_members=2, piece_genre=weight, piece_song=song,
                       piece_songs=S if song else 0, piece_pace=pace, piece_pace_tau=5.0,
                       piece_pace_band=0.1, piece_next=next, piece_pace_genre=pace_genre,
-                      piece_pace_genre_tau=10.0)  # fmt: skip
+                      piece_pace_genre_tau=10.0, piece_genre_hold=hold, piece_genre_hold_tau=5.0,
+                      piece_genre_hold_share=0.8)  # fmt: skip
     model = DanceModel(cfg).eval()
     rng = np.random.default_rng(2)
     with torch.no_grad():
@@ -305,6 +309,8 @@ def genre_piece_model(
             model.pace_ref.fill_(0.3)
         if pace_genre:  # one genre at half the data's pace, one at twice it, one as the data
             model.pace_genre_ref.copy_(torch.tensor([0.15, 0.6, 0.3]))
+        if hold:  # how far each genre's dances lean to it
+            model.genre_lean_ref.copy_(torch.tensor([1.0, 0.5, 2.0]))
         if next:
             ahead = 4.0 * np.roll(np.eye(6), 1, axis=1)  # each piece is followed by the next
             model.piece_next.copy_(torch.from_numpy(rng.normal(size=(6, 6)) + ahead))
@@ -491,6 +497,42 @@ def test_the_pace_prior_can_hold_the_pace_of_the_genre_the_music_has_been_heard_
                     piece_pace_genre_tau=0.0)  # fmt: skip
 
 
+def test_genre_leans_are_how_far_each_genres_dances_lean_to_their_genre() -> None:
+    table = np.random.default_rng(3).normal(size=(4, 3)).astype(np.float32)
+    pieces = [np.array([0, 1, 1]), np.array([2]), np.array([3, 3]), np.zeros(0, np.int64)]
+    leans = genre_leans(pieces, [0, 0, 2, 1], table, 3)
+    assert leans.dtype == np.float32 and leans.shape == (3,)
+    want0 = (table[[0, 1, 1], 0].mean() + table[2, 0]) / 2  # the mean of its dances' means
+    assert leans[0] == pytest.approx(want0, rel=1e-6)
+    assert leans[2] == pytest.approx(table[3, 2], rel=1e-6)
+    assert leans[1] == 0.0  # its one dance has no window: no lean to hold to
+
+
+def test_the_genre_hold_pulls_a_dance_that_drifted_from_the_named_genre_back() -> None:
+    model = genre_piece_model(2.0, hold=10.0)  # leans of the data 1, 0.5, 2; share 0.8
+    table = model.piece_genre
+    genre_p = torch.tensor([[0.6, 0.3, 0.1], [0.1, 0.8, 0.1], [0.1, 0.1, 0.8], [0.6, 0.3, 0.1]])
+    lean = torch.tensor([[0.2, 0.0, 0.0], [0.0, 0.4, 0.0], [0.0, 0.0, 3.0], [0.0, 0.0, 0.0]])
+    bias = model._hold_bias(genre_p, lean, torch.tensor([3, 0, 5, -1]))
+    torch.testing.assert_close(bias[0], 10.0 * (0.8 - 0.2) * table[:, 0])  # short of 0.8 x 1
+    assert torch.equal(bias[1], torch.zeros(6))  # at 0.8 x 0.5 already: the genre prior alone
+    assert torch.equal(bias[2], torch.zeros(6))  # beyond its share: the same
+    assert torch.equal(bias[3], torch.zeros(6))  # before the first draw: nothing danced yet
+    st = model.init_state(2)  # a fresh stream is on target: no pull until it drifts
+    torch.testing.assert_close(st["genre_lean"], torch.tensor([[0.8, 0.4, 1.6]] * 2))
+    short = model._hold_bias(genre_p[:2], st["genre_lean"], torch.tensor([3, 0]))
+    assert torch.equal(short, torch.zeros(2, 6))
+    a = math.exp(-1.0 / 5.0)  # the lean of the pieces danced, over 5 frames: rows 3, 4 are
+    got = model._lean(torch.zeros(2, 3), torch.tensor([3, 4]))  # clusters 1 and 2
+    torch.testing.assert_close(got, (1 - a) * table[[1, 2]])
+    with pytest.raises(ValueError, match="piece_genre_hold needs"):
+        ModelConfig(pieces=4, genre_input=2, context=2, piece_genre_hold=1.0)  # no genre prior
+    for bad in ({"piece_genre_hold": -1.0}, {"piece_genre_hold_tau": 0.5},
+                {"piece_genre_hold_share": 1.5}):  # fmt: skip
+        with pytest.raises(ValueError, match="piece_genre_hold"):
+            ModelConfig(pieces=4, genre_input=2, context=2, piece_genre=1.0, **bad)
+
+
 def test_window_starts_are_the_first_frames_of_the_known_windows() -> None:
     poses = wavy(30, 0.1, 0)
     known = np.ones((30, P), bool)
@@ -549,13 +591,17 @@ def test_the_compiled_step_draws_with_the_priors_as_the_torch_step(temperature) 
     ctx = ContextState(context_indices(FeatureConfig().names), 4, 28)
     music = torch.from_numpy(np.stack([np.concatenate([f, ctx.update(f)]) for f in feats]))
     runs = {}
-    combos = ((0, 0, 0, 0, 0), (3, 0, 0, 0, 0), (0, 3, 0, 0, 0), (3, 2, 0, 0, 0), (0, 0, 5, 0, 0),
-              (3, 2, 20, 0, 0), (0, 0, 0, 8, 0), (3, 2, 20, 4, 0), (0, 0, 5, 0, 1),
-              (3, 2, 20, 4, 1))  # fmt: skip
-    for weight, song, pace, nxt, pg in combos:
-        model = genre_piece_model(weight, song=song, pace=pace, next=nxt, pace_genre=pg)
+    combos = ((0, 0, 0, 0, 0, 0), (3, 0, 0, 0, 0, 0), (0, 3, 0, 0, 0, 0), (3, 2, 0, 0, 0, 0),
+              (0, 0, 5, 0, 0, 0), (3, 2, 20, 0, 0, 0), (0, 0, 0, 8, 0, 0), (3, 2, 20, 4, 0, 0),
+              (0, 0, 5, 0, 1, 0), (3, 2, 20, 4, 1, 0), (0.5, 0, 0, 0, 0, 0),
+              (0.5, 0, 0, 0, 0, 10), (3, 2, 20, 4, 1, 10))  # fmt: skip
+    for weight, song, pace, nxt, pg, hold in combos:
+        model = genre_piece_model(weight, song=song, pace=pace, next=nxt, pace_genre=pg,
+                                  hold=hold)  # fmt: skip
         with torch.no_grad():  # livelier logits than the initial ones, so that the draws vary
             model.head.weight.mul_(5.0)
+            if hold:  # leans the genre prior alone does not reach, so that the hold acts
+                model.genre_lean_ref.mul_(4.0)
             if song:  # songs that sound as the stream does at four moments: it nears each
                 z = (music[[15, 40, 65, 85], 28:] - model.genre_mean) / model.genre_std
                 model.song_context.copy_(z)
@@ -578,15 +624,20 @@ def test_the_compiled_step_draws_with_the_priors_as_the_torch_step(temperature) 
         if pg:  # ... and the steady genre reading
             np.testing.assert_allclose(st.genre_avg, s["genre_avg"][0].numpy(), rtol=1e-4)
             assert st.genre_avg.sum() > 0.5
-        runs[weight, song, pace, nxt, pg] = out
-    for priors in ((3, 0, 0, 0, 0), (0, 3, 0, 0, 0), (3, 2, 0, 0, 0), (0, 0, 5, 0, 0),
-                   (0, 0, 0, 8, 0)):  # fmt: skip
-        assert not np.array_equal(runs[0, 0, 0, 0, 0], runs[priors])  # each prior changes pieces
-    assert not np.array_equal(runs[3, 0, 0, 0, 0], runs[3, 2, 0, 0, 0])
+        if hold:  # ... and the lean of the pieces danced
+            np.testing.assert_allclose(st.genre_lean, s["genre_lean"][0].numpy(), rtol=1e-4,
+                                       atol=1e-6)  # fmt: skip
+            assert np.abs(st.genre_lean).max() > 0.1
+        runs[weight, song, pace, nxt, pg, hold] = out
+    for priors in ((3, 0, 0, 0, 0, 0), (0, 3, 0, 0, 0, 0), (3, 2, 0, 0, 0, 0), (0, 0, 5, 0, 0, 0),
+                   (0, 0, 0, 8, 0, 0)):  # fmt: skip
+        assert not np.array_equal(runs[0, 0, 0, 0, 0, 0], runs[priors])  # each changes pieces
+    assert not np.array_equal(runs[3, 0, 0, 0, 0, 0], runs[3, 2, 0, 0, 0, 0])
     if temperature:  # all together (the likeliest piece can stay the genre's and song's)
-        assert not np.array_equal(runs[0, 0, 5, 0, 0], runs[0, 0, 5, 0, 1])  # the genre's pace
-        assert not np.array_equal(runs[3, 2, 0, 0, 0], runs[3, 2, 20, 0, 0])
-        assert not np.array_equal(runs[3, 2, 20, 0, 0], runs[3, 2, 20, 4, 0])
+        assert not np.array_equal(runs[0, 0, 5, 0, 0, 0], runs[0, 0, 5, 0, 1, 0])  # genre's pace
+        assert not np.array_equal(runs[3, 2, 0, 0, 0, 0], runs[3, 2, 20, 0, 0, 0])
+        assert not np.array_equal(runs[3, 2, 20, 0, 0, 0], runs[3, 2, 20, 4, 0, 0])
+        assert not np.array_equal(runs[0.5, 0, 0, 0, 0, 0], runs[0.5, 0, 0, 0, 0, 10])  # hold
 
 
 def test_piece_training_learns_the_pieces_and_its_dancer_is_seeded(tmp_path: Path) -> None:
@@ -642,14 +693,14 @@ def test_piece_training_stores_the_prior_tables_and_the_priors_leave_training_al
                          piece_length=4, piece_fade=10.0, context=4, context_means=True,
                          genre_input=2, piece_genre=weight, piece_song=song,
                          piece_pace=song, piece_next=song,
-                         piece_pace_genre=song / 3)  # fmt: skip
+                         piece_pace_genre=song / 3, piece_genre_hold=song * 4)  # fmt: skip
         torch.manual_seed(0)
         runs[song] = train_model(seqs[:3], seqs[3:], mc, tiny_train(epochs=3, **off), DWM23,
                                  progress=False)  # fmt: skip
     a, b = runs[0.0].model.state_dict(), runs[1.5].model.state_dict()
     assert set(b) - set(a) == {"piece_genre", "piece_song", "song_context", "piece_speed",
                                "pace_weights", "pace_ref", "piece_next",
-                               "pace_genre_ref"}  # fmt: skip
+                               "pace_genre_ref", "genre_lean_ref"}  # fmt: skip
     for k in a:  # the priors act in the live step only: training gives the same weights
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
     res = runs[1.5]
@@ -681,6 +732,8 @@ def test_piece_training_stores_the_prior_tables_and_the_priors_leave_training_al
     labels = window_pieces(b["piece_book"].numpy(), 1, poses, masks)
     np.testing.assert_array_equal(b["piece_next"].numpy(),
                                   piece_transitions(labels, masks, 4, 6))  # fmt: skip
+    np.testing.assert_array_equal(b["genre_lean_ref"].numpy(),
+                                  genre_leans(labels, genres, b["piece_genre"].numpy(), 2))  # fmt: skip
     path = save_checkpoint(tmp_path / "g.pt", res.model, skeleton=DWM23,
                            feature_config=FeatureConfig(), norm=res.norm, rig=res.rig)  # fmt: skip
     d = Dancer(load_checkpoint(path, reader="numpy"))

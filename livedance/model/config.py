@@ -95,6 +95,16 @@ class ModelConfig:
     #   (the pace_genre_ref buffer); 0, the training dances' (off). In the live step only, as
     #   piece_genre (pieces.pace_targets)
     piece_pace_genre_tau: float = 250.0  # frames: the time constant of that steady reading
+    piece_genre_hold: float = 0.0  # with piece_genre: at a draw, this times how far the
+    #   stream's lean towards the genre the music estimator names (the piece_genre table's value
+    #   of the pieces danced, averaged over piece_genre_hold_tau frames) falls short of
+    #   piece_genre_hold_share of the training dances' own (the genre_lean_ref buffer), times
+    #   each piece's value for that genre: a dance that has drifted to another genre's pieces is
+    #   pulled back harder, one dancing its genre's pieces is left to the genre prior alone. A
+    #   fresh stream's lean is on target (no pull until it drifts). In the live step only, as
+    #   piece_genre (pieces.genre_leans)
+    piece_genre_hold_tau: float = 100.0  # frames: the time constant of the stream's lean
+    piece_genre_hold_share: float = 0.8  # 0..1: the share of the training dances' lean held to
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHS:
@@ -128,13 +138,17 @@ class ModelConfig:
             or not (self.piece_pace_tau >= 1)
             or not (0.0 <= self.piece_pace_genre <= 1.0)
             or not (self.piece_pace_genre_tau >= 1)
+            or self.piece_genre_hold < 0
+            or not (self.piece_genre_hold_tau >= 1)
+            or not (0.0 <= self.piece_genre_hold_share <= 1.0)
             or not (self.piece_temperature > 0)
         ):
             raise ValueError(
                 "pieces, piece_fade, piece_match, piece_velocity, piece_genre, piece_song, "
-                "piece_songs, piece_pace, piece_pace_band and piece_next must not be negative, "
-                "piece_length, piece_pace_tau and piece_pace_genre_tau must be at least 1, "
-                "piece_pace_genre in 0..1, and piece_temperature above 0"
+                "piece_songs, piece_pace, piece_pace_band, piece_next and piece_genre_hold must "
+                "not be negative, piece_length, piece_pace_tau, piece_pace_genre_tau and "
+                "piece_genre_hold_tau must be at least 1, piece_pace_genre and "
+                "piece_genre_hold_share in 0..1, and piece_temperature above 0"
             )
         if self.pieces and (
             self.arch not in ("lstm-sa", "lstm", "am")
@@ -153,6 +167,8 @@ class ModelConfig:
             raise ValueError("piece_pace needs a piece head (pieces)")
         if self.piece_pace_genre and not (self.piece_pace and self.genre_input):
             raise ValueError("piece_pace_genre needs the pace prior (piece_pace) and genre_input")
+        if self.piece_genre_hold and not self.piece_genre:
+            raise ValueError("piece_genre_hold needs the genre prior (piece_genre)")
         if self.piece_next and not self.pieces:
             raise ValueError("piece_next needs a piece head (pieces)")
         if self.arch == "cnn" and self.lookback - self.cnn_layers * (self.kernel - 1) < 1:

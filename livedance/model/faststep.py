@@ -81,6 +81,8 @@ def weight_shapes(cfg: ModelConfig) -> dict[str, tuple[int, ...]]:
             shapes.update(piece_speed=(cfg.pieces,), pace_weights=(3, P), pace_ref=(1,))
         if cfg.piece_pace_genre:
             shapes["pace_genre_ref"] = (cfg.genre_input,)
+        if cfg.piece_genre_hold:
+            shapes["genre_lean_ref"] = (cfg.genre_input,)
         if cfg.piece_next:
             shapes.update(piece_next=(cfg.pieces, cfg.pieces))
     if cfg.genres:
@@ -136,6 +138,7 @@ class FastState:
         self.piece_off = np.zeros(P, np.float32)  # ... and the join offset
         self.piece_vel = np.zeros(P, np.float32)  # ... and the last frame-to-frame change
         self.pace = fs.pace_ref.copy()  # ... and the pace prior's average pace: the data's
+        self.genre_lean = fs.lean_targets.copy()  # ... the pieces' lean: on target to start
         self.genre_avg = np.zeros(len(fs.pace_targets), np.float32)  # ... the steady genre
         C, NL = len(fs.ctx_ch), len(fs.ctx_lags)
         self.ctx_mean = np.zeros(C)  # the music context: weighted means, variances ...
@@ -236,6 +239,13 @@ class FastStep:
             else np.zeros(0, np.float32)
         )
         self.pace_genre_a = float(np.float32(math.exp(-1.0 / cfg.piece_pace_genre_tau)))
+        self.hold_w = float(cfg.piece_genre_hold)
+        self.lean_targets = (  # (G,): the lean the genre hold holds a stream to, per genre
+            _f32(w("genre_lean_ref")) * np.float32(cfg.piece_genre_hold_share)
+            if cfg.piece_genre_hold
+            else np.zeros(0, np.float32)
+        )
+        self.lean_a = float(np.float32(math.exp(-1.0 / cfg.piece_genre_hold_tau)))
         if cfg.pieces:
             self.book = _f32(w("piece_book"))  # (Q, length + 1, P)
             self.piece_fade = _f32(w("piece_fade"))  # (length,)
@@ -333,6 +343,10 @@ class FastStep:
             self.piece_match,
             self.piece_genre,
             self.piece_genre_w,
+            self.hold_w,
+            self.lean_targets,
+            self.lean_a,
+            st.genre_lean,
             self.piece_song,
             self.song_context,
             self.piece_song_w,

@@ -343,6 +343,10 @@ def run_frames(
     piece_match,
     pgenre,
     piece_genre_w,
+    hold_w,
+    lean_target,
+    lean_a,
+    glean,
     psong,
     song_ctx,
     piece_song_w,
@@ -437,6 +441,11 @@ def run_frames(
                 wg = np.float32(piece_genre_w)
                 for i in range(Q):
                     yr[i] += pgenre[i, named] * wg
+                if hold_w > 0.0 and pst[0] >= 0:  # the genre hold: more, the further it drifted
+                    short = max(lean_target[named] - glean[named], np.float32(0.0))
+                    wl = short * np.float32(hold_w)
+                    for i in range(Q):
+                        yr[i] += pgenre[i, named] * wl
             if piece_song_w > 0.0 and pst[1] == 0:  # the song prior, as DanceModel.step
                 near = _nearest_song(ctx, gm, gs, song_ctx)
                 ws = np.float32(piece_song_w)
@@ -458,6 +467,11 @@ def run_frames(
                     yr[i] += pnext[cur, i] * wn
             _play(yr, Q, members, book, pfade, pjoin, pst, poff, pvel, piece_vel_w, tp,
                   piece_match, u, prev)  # fmt: skip
+            if hold_w > 0.0:  # the lean of the pieces danced, with this frame's piece
+                cq = pst[0] // members
+                la = np.float32(lean_a)
+                for g in range(G):
+                    glean[g] = la * glean[g] + (np.float32(1.0) - la) * pgenre[cq, g]
             if piece_pace_w > 0.0:  # the average pace, with this frame's change
                 moved, step = np.float32(0.0), np.float32(0.0)  # as pieces.pace_speed
                 for j in range(P):

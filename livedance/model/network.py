@@ -230,6 +230,8 @@ class DanceModel(nn.Module):
                     self.register_buffer("pace_ref", torch.ones(1))
                 if cfg.piece_pace_genre:  # ... and each genre's dances' (set by training)
                     self.register_buffer("pace_genre_ref", torch.ones(cfg.genre_input))
+                if cfg.piece_genre_hold:  # how far each genre's dances lean to it (training)
+                    self.register_buffer("genre_lean_ref", torch.zeros(cfg.genre_input))
         elif cfg.arch == "sa":
             self.embed = nn.Linear(n_in, H)
             self.pos = nn.Parameter(torch.randn(cfg.lookback, H) * 0.02)
@@ -266,6 +268,9 @@ class DanceModel(nn.Module):
                     st["pace"] = self.pace_ref.expand(batch).clone()
                 if cfg.piece_pace_genre:  # ... and the steady genre reading: none yet
                     st["genre_avg"] = torch.zeros(batch, cfg.genre_input, device=dev)
+                if cfg.piece_genre_hold:  # ... and the lean of the pieces danced: on target
+                    share = torch.tensor(cfg.piece_genre_hold_share)  # to start, as the pace
+                    st["genre_lean"] = (self.genre_lean_ref * share).expand(batch, -1).clone()
         elif cfg.arch == "sa":
             st["window"] = torch.zeros(batch, cfg.lookback, cfg.hidden, device=dev)
         else:
@@ -404,6 +409,26 @@ class DanceModel(nn.Module):
         table = self.piece_genre[:, genre_p.argmax(1)].T  # (B, Q)
         return table * torch.tensor(self.config.piece_genre, dtype=table.dtype)
 
+    def _hold_bias(self, genre_p: Tensor, lean: Tensor, piece: Tensor) -> Tensor:
+        """(B, Q) float32: the genre hold at a draw: ``piece_genre_hold`` times how far the
+        stream's ``lean`` (B, G) towards the genre the estimator names falls short of
+        ``piece_genre_hold_share`` of the training dances' (``genre_lean_ref``), times the column
+        of the ``piece_genre`` table of that genre; nothing before the first draw (``piece`` -1),
+        as the compiled step."""
+        cfg = self.config
+        named = genre_p.argmax(1)  # (B,)
+        target = self.genre_lean_ref[named] * torch.tensor(cfg.piece_genre_hold_share)
+        short = torch.clamp(target - lean.gather(1, named.unsqueeze(1))[:, 0], min=0.0)  # (B,)
+        w = torch.where(piece >= 0, short * torch.tensor(cfg.piece_genre_hold), 0.0)
+        return self.piece_genre[:, named].T * w.unsqueeze(1)
+
+    def _lean(self, lean: Tensor, piece: Tensor) -> Tensor:
+        """The stream's lean (B, G) after a frame of ``piece`` (B,), the codebook row danced: an
+        exponential average with ``piece_genre_hold_tau`` frames of the ``piece_genre`` table's
+        row of its piece, as the compiled step."""
+        a = torch.tensor(math.exp(-1.0 / self.config.piece_genre_hold_tau), dtype=lean.dtype)
+        return a * lean + (1.0 - a) * self.piece_genre[piece // self.config.piece_members]
+
     def nearest_song(self, music: Tensor) -> Tensor:
         """(B,) long: the training song whose mean music context (``song_context``, normalised
         as the genre estimator's input) is nearest the music's (B, F + C) context, in squared
@@ -466,13 +491,16 @@ class DanceModel(nn.Module):
         self, y: Tensor, music: Tensor, genre_p: Tensor | None, old: State, new: State
     ) -> Tensor:
         """The logits (B, Q) of a draw with the priors of the live step added, in the compiled
-        step's order: the genre prior (pieces of the music's genre), the song prior (of the
+        step's order: the genre prior (pieces of the music's genre) and its hold (harder when
+        the dance has drifted from that genre's pieces), the song prior (of the
         nearest-sounding training song), the pace prior (against long fast or slow runs; its
         genre's reference from the steady reading of ``new``, this frame's) and the transition
         prior (as the dances go on)."""
         cfg = self.config
         if cfg.piece_genre:
             y = y + self._genre_bias(genre_p)
+        if cfg.piece_genre_hold:
+            y = y + self._hold_bias(genre_p, old["genre_lean"], old["piece"])
         if cfg.piece_song:
             y = y + self._song_bias(music)
         if cfg.piece_pace:
@@ -694,6 +722,8 @@ class DanceModel(nn.Module):
             y = self._play(y, prev, old, state, temperature, u)
             if self.config.piece_pace:
                 state["pace"] = self._pace(old["pace"], state["piece_vel"], state["prev"])
+            if self.config.piece_genre_hold:
+                state["genre_lean"] = self._lean(old["genre_lean"], state["piece"])
         if self.config.feedback_noise and temperature > 0:
             z = torch.from_numpy(draws[1].astype(np.float32)) if draws is not None else None
             z = torch.randn_like(y) if z is None else z.expand_as(y)

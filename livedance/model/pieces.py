@@ -299,6 +299,24 @@ def genre_pace_references(
     return out.astype(np.float32)
 
 
+def genre_leans(
+    pieces: list[np.ndarray], genres: list[int], table: np.ndarray, n_genres: int
+) -> np.ndarray:
+    """(G,) float32: how far the training dances lean towards their own genre, each genre's
+    mean over its dances of the mean ``table`` value (``piece_genres``: log p(piece | genre) -
+    log p(piece)) of the pieces of the dance's windows (``window_pieces``; dance i of genre index
+    ``genres[i]``), 0 for a genre without a dance. The genre hold (``ModelConfig.piece_genre_hold``)
+    holds a stream to a share of its genre's figure. On the shipped data: cha-cha 1.86, rumba
+    1.01, tango 2.64, waltz 0.53 (the waltz is two thirds of the windows, so that its pieces'
+    values are small)."""
+    out = np.zeros(n_genres, np.float64)
+    for g in range(n_genres):
+        mine = [float(table[q, g].mean()) for q, k in zip(pieces, genres) if k == g and len(q)]
+        if mine:
+            out[g] = np.mean(mine)
+    return out.astype(np.float32)
+
+
 def pace_targets(pace_ref: np.ndarray, genre_refs: np.ndarray, weight: float) -> np.ndarray:
     """(G,) float32: the pace prior's reference while each genre is named (``piece_pace_genre``
     at ``weight``): exp(log pace_ref + weight min(log genre_refs - log pace_ref, 0)). A genre
@@ -317,6 +335,7 @@ __all__ = [
     "draw_piece",
     "fade",
     "fit_pieces",
+    "genre_leans",
     "genre_pace_references",
     "join_mask",
     "pace_reference",

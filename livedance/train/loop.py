@@ -56,6 +56,7 @@ from livedance.model.network import (
 )
 from livedance.model.pieces import (
     fit_pieces,
+    genre_leans,
     genre_pace_references,
     join_mask,
     pace_reference,
@@ -699,6 +700,9 @@ def train_model(
             if model_config.piece_genre:  # how typical each piece is of each genre (the prior)
                 table = piece_genres(labels, genre_of, len(names), Q)
                 model.piece_genre.copy_(torch.from_numpy(table))
+                if model_config.piece_genre_hold:  # ... and how far each genre's dances lean
+                    leans = genre_leans(labels, genre_of, table, len(names))
+                    model.genre_lean_ref.copy_(torch.from_numpy(leans))
             if model_config.piece_song:  # ... and of each training song (the song prior)
                 table = piece_genres(labels, [*range(len(tr))], len(tr), Q)
                 model.piece_song.copy_(torch.from_numpy(table))
