@@ -365,6 +365,32 @@ def test_diversity_ratio_and_what_the_music_genre_estimator_hears(songs) -> None
     assert music_genre_lines(load_dancer(DETERMINISTIC_MODEL), test) == []
 
 
+def test_when_the_music_genre_estimator_follows_each_chain(songs) -> None:
+    import dataclasses
+    import re
+
+    from livedance.eval.genre import follow_delay, switch_pairs
+    from livedance.eval.sampled import music_switch_lines
+    from livedance.model import DETERMINISTIC_MODEL, SAMPLING_MODEL
+    from livedance.model.dancer import load_dancer
+
+    test = [dataclasses.replace(s, genre=g) for s, g in zip(songs[0], "CWR")]
+    dancer = load_dancer(SAMPLING_MODEL)
+    (line,) = music_switch_lines(dancer, [test, test[:2]])
+    chains = re.findall(r"(test_\d) -> (test_\d) after (inf|\d+) s", line)
+    pairs = switch_pairs(test) + switch_pairs(test[:2])
+    assert [(a, b) for a, b, _ in chains] == [(test[i].name, test[j].name) for i, j in pairs]
+    # each delay is the switch rule on the estimator's reading once a second
+    a, b = test[pairs[0][0]], test[pairs[0][1]]
+    p = dancer.music_genre(np.concatenate([a.features, b.features]))
+    codes = dancer.checkpoint.training["genres"]
+    frames = np.arange(int(FPS) - 1, len(p), int(FPS))
+    labels = [codes[k] for k in p[frames].argmax(1)]
+    want = follow_delay((frames + 1) / FPS, labels, len(a.features) / FPS, b.genre)
+    assert chains[0][2] == f"{want:.0f}"
+    assert music_switch_lines(load_dancer(DETERMINISTIC_MODEL), [test]) == []
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not DATA.is_dir(), reason="shared dataset not present")
 def test_sampling_section_dances_each_song_once_per_seed_and_temperature(

@@ -64,6 +64,15 @@ def test_switch_delay_follows_a_change_and_never_is_infinite() -> None:
     assert never == float("inf")
 
 
+def test_follow_delay_is_the_switch_rule_on_any_reading() -> None:
+    times = np.arange(1.0, 11.0)
+    labels = list("WWWWCWCCCC")  # the change at 3.5 s
+    assert genre.follow_delay(times, labels, 3.5, "C") == 1.5  # 5 of the 6 readings from 5 s
+    assert genre.follow_delay(times, list("WWWWCWWCCC"), 3.5, "C") == 4.5  # 4 of 6: from 8 s
+    assert genre.follow_delay(times, labels, 3.5, "R") == float("inf")
+    assert genre.follow_delay(times, labels, 20.0, "C") == float("inf")  # nothing after it
+
+
 def test_genre_report_on_synthetic_songs() -> None:
     train = [seq(f"t{i}", k, 40, i) for i, k in enumerate("WWCC")]
     held = [seq("hW", "W", 30, 20), seq("hC", "C", 30, 21)]

@@ -195,12 +195,19 @@ def switch_delay(
     the remaining windows name ``new_genre``. Also returns the windows' end times and labels.
     """
     times, labels = clf.follow(poses, hop_s)
-    after = [i for i, t in enumerate(times) if t > change_s]
-    for i in after:
+    return follow_delay(times, labels, change_s, new_genre), times, labels
+
+
+def follow_delay(times: np.ndarray, labels: Sequence[str], change_s: float, new_genre: str) -> float:
+    """Seconds from ``change_s`` until ``labels`` (read at ``times``, in seconds) follow
+    ``new_genre``: the first reading after the change from which on at least ``SWITCH_SHARE`` of
+    the remaining readings name it, itself among them (inf: never). ``switch_delay``'s rule, for
+    any reader: the motion classifier's windows or the music genre estimator's frames."""
+    for i in (i for i, t in enumerate(times) if t > change_s):
         rest = labels[i:]
         if rest[0] == new_genre and sum(g == new_genre for g in rest) >= SWITCH_SHARE * len(rest):
-            return float(times[i] - change_s), times, labels
-    return float("inf"), times, labels
+            return float(times[i] - change_s)
+    return float("inf")
 
 
 def majority_share(genres: Sequence[str]) -> float:
@@ -217,6 +224,7 @@ __all__ = [
     "classify_dances",
     "danced_chains",
     "fit",
+    "follow_delay",
     "loso_accuracy",
     "majority_share",
     "switch_delay",

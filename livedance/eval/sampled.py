@@ -12,7 +12,8 @@ the file as it is; it needs no retraining. It measures what issue 11 asks for:
 - the distance between two seeds' dances of the same song, and how much the validation songs'
   dances differ (a second split of the same make-up as the test split's);
 - what the model's music genre estimator hears in each held-out song (the genre it feeds the
-  network and the genre prior);
+  network and the genre prior), and when it names the new genre in each chain of two songs
+  (sooner than that, a dance that follows it cannot switch);
 - the targets over ``SEEDS`` seeds of the dance (seed 0 is the rest of the section's): each
   target's mean, lowest and highest figure and on how many seeds it is met, since one draw can
   meet a target that the model does not (``seed_figures``);
@@ -178,6 +179,32 @@ def music_genre_lines(dancer, seqs: list) -> list[str]:
     ]
 
 
+def music_switch_lines(dancer, groups: list[list]) -> list[str]:
+    """When the model's music genre estimator names the second song's genre in each chain of
+    two songs of every group (``genre.switch_pairs``, the chains the switch delays are of): the
+    switch rule (``genre.follow_delay``) on its reading once a second, from a fresh stream. A
+    dance that follows the estimator can follow a switch no sooner; none for a model without
+    one."""
+    codes = (dancer.checkpoint.training or {}).get("genres")
+    if not dancer.config.genre_input or not codes:
+        return []
+    fps = dancer.fps
+    heard = []
+    for seqs in groups:
+        for i, j in G.switch_pairs(seqs):
+            a, b = seqs[i], seqs[j]
+            p = dancer.music_genre(np.concatenate([a.features, b.features]))
+            frames = np.arange(round(fps) - 1, len(p), round(fps))  # a reading once a second
+            labels = [codes[k] for k in p[frames].argmax(1)]
+            delay = G.follow_delay((frames + 1) / fps, labels, len(a.features) / fps, b.genre)
+            heard.append(f"{a.name} -> {b.name} after {delay:.0f} s")
+    return [
+        "- when the music genre estimator names the new genre in each chain (the switch rule "
+        "on its reading once a second; a dance that follows it can switch no sooner): "
+        + ", ".join(heard)
+    ]
+
+
 def sampling_section(
     data: str,
     model: str | Path,
@@ -330,6 +357,7 @@ def sampling_section(
         rows_t = [r[:2] + r[3:] for r in rows_t]
     lines += ["| " + " | ".join(r) + " |" for r in rows_t]
     lines += ["", "### Genre", ""] + genre_lines(g) + music_genre_lines(dancer, held)
+    lines += music_switch_lines(dancer, [list(test), val])
     if base_g is not None:
         lines += [
             "",
