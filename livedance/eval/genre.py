@@ -198,7 +198,9 @@ def switch_delay(
     return follow_delay(times, labels, change_s, new_genre), times, labels
 
 
-def follow_delay(times: np.ndarray, labels: Sequence[str], change_s: float, new_genre: str) -> float:
+def follow_delay(
+    times: np.ndarray, labels: Sequence[str], change_s: float, new_genre: str
+) -> float:
     """Seconds from ``change_s`` until ``labels`` (read at ``times``, in seconds) follow
     ``new_genre``: the first reading after the change from which on at least ``SWITCH_SHARE`` of
     the remaining readings name it, itself among them (inf: never). ``switch_delay``'s rule, for
