@@ -10,10 +10,12 @@ context of the normalised features, the copies made by ``train.augment.stretch_f
 prints: the songs named right leaving one song out over the train and validation songs (each
 fit without the song and its copies), how many of those are not waltzes, the held-out songs
 (validation and test) named right by the fit on the train split, and the share of the frames
-of DANCE_C_6, DANCE_R_6 and DANCE_W_30 named right. A song's name is the genre named most over
+of DANCE_C_6, DANCE_R_6, DANCE_W_14 and DANCE_W_30 named right. The last two forms take the
+context over the last 10 s, each frame alike (``ModelConfig.context_window``), the last with
+every feature's spread over them (``context_stds``). A song's name is the genre named most over
 its frames after the first 10 s. A lean (``genre_prior``) takes the genres' shares of the train
 split's songs, as ``livedance train`` does, for every fit (leaving out the one tango would
-leave its genre no share). About 15 minutes on two cores.
+leave its genre no share). About 20 minutes on two cores.
 """
 
 from __future__ import annotations
@@ -42,18 +44,24 @@ from livedance.train.loop import compute_norm  # noqa: E402
 DATA = ROOT.parent / "shared" / "data" / "dwm"
 CONTEXT = 37  # the default's music context (configs/lstm-sa-sampling.toml)
 RARER = (0.8, 0.9, 1.1, 1.2)
-FORMS = [  # (name, tempo factors, stretch the waltzes too, genre_prior)
-    ("the training songs", (), False, 0.0),
-    ("and every song at 0.85, 1.15", (0.85, 1.15), True, 0.0),
-    ("and every song at 0.85, 0.92, 1.08, 1.15", (0.85, 0.92, 1.08, 1.15), True, 0.0),
-    ("and every song at 0.8, 0.9, 1.1, 1.2", RARER, True, 0.0),
-    ("and the non-waltz songs at 0.8, 0.9, 1.1, 1.2 (the default)", RARER, False, 0.0),
-    ("and the non-waltz songs at 0.85, 0.92, 1.08, 1.15", (0.85, 0.92, 1.08, 1.15), False, 0.0),
-    ("the default's, genre_prior 0.25 (trained, not chosen)", RARER, False, 0.25),
-    ("the default's, genre_prior 0.5", RARER, False, 0.5),
-    ("the default's, genre_prior 1", RARER, False, 1.0),
-]
-WATCH = ("DANCE_C_6", "DANCE_R_6", "DANCE_W_30")
+WINDOW = 250  # frames: the 10-s window of the context's window form (context_window)
+FORMS = [  # (name, tempo factors, stretch the waltzes too, genre_prior, context_window, stds)
+    ("the training songs", (), False, 0.0, 0, False),
+    ("and every song at 0.85, 1.15", (0.85, 1.15), True, 0.0, 0, False),
+    ("and every song at 0.85, 0.92, 1.08, 1.15", (0.85, 0.92, 1.08, 1.15), True, 0.0, 0, False),
+    ("and every song at 0.8, 0.9, 1.1, 1.2", RARER, True, 0.0, 0, False),
+    ("and the non-waltz songs at 0.8, 0.9, 1.1, 1.2 (stop 28's)", RARER, False, 0.0, 0, False),
+    ("and the non-waltz songs at 0.85, 0.92, 1.08, 1.15", (0.85, 0.92, 1.08, 1.15), False, 0.0,
+     0, False),
+    ("stop 28's, genre_prior 0.25 (trained, not chosen)", RARER, False, 0.25, 0, False),
+    ("stop 28's, genre_prior 0.5", RARER, False, 0.5, 0, False),
+    ("stop 28's, genre_prior 1", RARER, False, 1.0, 0, False),
+    ("stop 28's, the context over the last 10 s alike (context_window 250)", RARER, False, 0.0,
+     WINDOW, False),
+    ("and every feature's spread over them (context_stds; the default)", RARER, False, 0.0,
+     WINDOW, True),
+]  # fmt: skip
+WATCH = ("DANCE_C_6", "DANCE_R_6", "DANCE_W_14", "DANCE_W_30")
 
 
 def main() -> None:
@@ -69,12 +77,9 @@ def main() -> None:
             f = ((s.features - norm.feature_mean) / norm.feature_std).astype(np.float32)
             songs[s.name] = (part, s.genre, f)
 
-    def context(f: np.ndarray) -> np.ndarray:
-        return music_context(f, channels, CONTEXT, True)
+    contexts: dict[tuple, dict] = {}  # each context form's plain songs
 
-    plain = {k: context(v[2]) for k, v in songs.items()}
-
-    def named(est, name: str) -> tuple[str, float]:
+    def named(est, plain: dict, name: str) -> tuple[str, float]:
         lab = genre_probabilities(plain[name][CONTEXT_WARMUP:], *est).argmax(1)
         right = float(np.mean(lab == genres.index(songs[name][1])))
         return genres[int(np.bincount(lab, minlength=len(genres)).argmax())], right
@@ -82,26 +87,33 @@ def main() -> None:
     print("| the estimator fit on | leave one song out (35) | non-waltz of those (11) | "
           "held-out right (12) | " + " / ".join(w[6:] for w in WATCH) + " |")  # fmt: skip
     print("|---|---:|---:|---:|---|")
-    for label, rates, waltz, lean in FORMS:
+    for label, rates, waltz, lean, window, stds in FORMS:
+
+        def context(f: np.ndarray, window: int = window, stds: bool = stds) -> np.ndarray:
+            return music_context(f, channels, CONTEXT, True, window, stds)
+
+        if (window, stds) not in contexts:
+            contexts[window, stds] = {k: context(v[2]) for k, v in songs.items()}
+        plain = contexts[window, stds]
         copies = {
             k: [context(stretch_features(v[2], r, names, norm.feature_mean, norm.feature_std))
                 for r in rates] if (waltz or v[1] != "W") and v[0] != "test" else []
             for k, v in songs.items()
         }  # fmt: skip
 
-        def fit(pool: list[str], copies: dict = copies, lean: float = lean):
+        def fit(pool: list[str], copies: dict = copies, lean: float = lean, plain: dict = plain):
             xs = [c for k in pool for c in [plain[k], *copies[k]]]
             ys = [genres.index(songs[k][1]) for k in pool for _ in range(1 + len(copies[k]))]
             prior = genre_prior_bias(shares, len(genres), lean) if lean else None
             return fit_genre_estimator(xs, ys, len(genres), prior=prior)
 
         pool = [k for k, v in songs.items() if v[0] in ("train", "val")]
-        loso = {k: named(fit([q for q in pool if q != k]), k)[0] for k in pool}
+        loso = {k: named(fit([q for q in pool if q != k]), plain, k)[0] for k in pool}
         ok = [k for k in pool if loso[k] == songs[k][1]]
         est = fit([k for k, v in songs.items() if v[0] == "train"])
         held = [k for k, v in songs.items() if v[0] != "train"]
-        right = sum(named(est, k)[0] == songs[k][1] for k in held)
-        watch = " / ".join(f"{named(est, w)[1]:.2f}" for w in WATCH)
+        right = sum(named(est, plain, k)[0] == songs[k][1] for k in held)
+        watch = " / ".join(f"{named(est, plain, w)[1]:.2f}" for w in WATCH)
         print(f"| {label} | {len(ok)} | {sum(songs[k][1] != 'W' for k in ok)} | {right} | "
               f"{watch} |", flush=True)  # fmt: skip
 

@@ -139,6 +139,11 @@ def test_velocity_term_penalises_a_frozen_pose() -> None:
         ({"arch": "gru"}, "gru"),
         ({"hidden": 0}, "hidden"),
         ({"arch": "cnn", "lookback": 5, "kernel": 3, "cnn_layers": 3}, "lookback"),
+        ({"context_window": 250}, "needs a music context"),
+        ({"context": 37, "context_window": 74}, r"exceed its longest lag \(2 \* context = 74\)"),
+        ({"context": 37, "context_window": -1}, "context_window must not be negative"),
+        ({"context": 37, "context_window": 250, "context_stds": True}, "context_means"),
+        ({"context": 37, "context_means": True, "context_stds": True}, "context_stds needs"),
     ],
 )
 def test_bad_config_names_the_value(kwargs: dict, word: str) -> None:

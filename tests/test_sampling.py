@@ -86,15 +86,55 @@ def test_context_reference_equals_the_streaming_state_and_is_bounded() -> None:
     np.testing.assert_allclose(c[-1, 16:], (1 - a) * (a ** np.arange(299, -1, -1)) @ x, rtol=1e-5)
 
 
+def test_a_window_context_is_the_last_frames_summaries_and_the_kernel_s_too() -> None:
+    from livedance.model.kernel import _context_window
+
+    ch = context_indices(FeatureConfig().names)
+    x = _feats(300, 4)
+    x[:, ch[0]] = np.sin(np.arange(300) * 2 * np.pi / 12)  # a period of 12 frames
+    W, lags = 40, 2 * np.arange(1, 9)
+    c = music_context(x, ch, 8, True, W, True)
+    assert c.shape == (300, 16 + 56)
+    for t in (0, 5, 20, 39, 40, 41, 299):  # from a fresh stream, through the window filling up
+        w = x[max(0, t - W + 1) : t + 1].astype(np.float64)
+        m, v = w[:, ch].mean(0), w[:, ch].var(0)
+        want = [
+            ((w[L:, k] * w[:-L, k]).mean() - m[i] ** 2) / (v[i] + 1e-3) if L < len(w) else 0.0
+            for i, k in enumerate(ch)
+            for L in lags
+        ]
+        want = np.concatenate([want, w.mean(0), w.std(0)])
+        np.testing.assert_allclose(c[t], want, rtol=1e-4, atol=1e-4)
+    assert c[-1, 5] > 0.5 and c[-1, 2] < -0.5  # lag 12 in phase, lag 6 in anti-phase
+    st = ContextState(ch, 8, 28, W, True)
+    k = (np.zeros(2), np.zeros(2), np.zeros((2, 8)), np.zeros((2, W + 1)), np.zeros(2, np.int64))
+    fk = (np.zeros((28, W + 1)), np.zeros(28), np.zeros(28))
+    out = np.zeros(16 + 56, np.float32)
+    for f in x:  # the compiled step's context, frame by frame, against the reference
+        _context_window(f, ch, lags, W, k[0], k[1], k[2], k[3], k[4], fk[0], fk[1], fk[2], out)
+        np.testing.assert_allclose(out, st.update(f), rtol=1e-5, atol=1e-5)
+    means = music_context(x, ch, 8, True, W)  # the spread is optional
+    np.testing.assert_array_equal(means, c[:, : 16 + 28])
+    with pytest.raises(ValueError, match="must exceed the lag 16"):
+        ContextState(ch, 8, 28, 16)
+
+
 @pytest.mark.parametrize(
-    ("change", "rho", "to_decoder"),
-    [(False, 0.0, False), (True, 0.0, False), (False, 0.9, False), (False, 0.0, True)],
+    ("change", "rho", "to_decoder", "window"),
+    [
+        (False, 0.0, False, 0),
+        (True, 0.0, False, 0),
+        (False, 0.9, False, 0),
+        (False, 0.0, True, 0),
+        (False, 0.0, False, 30),  # the context over the last 30 frames, with the spreads
+    ],
 )
 def test_fast_sampling_step_equals_the_torch_step_with_the_same_draws(
-    change, rho, to_decoder
+    change, rho, to_decoder, window
 ) -> None:
+    form = {"context_window": window, "context_stds": bool(window)}
     model = _model(
-        **SAMPLING, mixture_change=change, draw_smoothing=rho, genre_to_decoder=to_decoder
+        **SAMPLING, **form, mixture_change=change, draw_smoothing=rho, genre_to_decoder=to_decoder
     )
     feats = _feats()
     fs = FastStep(model)
@@ -102,7 +142,9 @@ def test_fast_sampling_step_equals_the_torch_step_with_the_same_draws(
     st.seed(11)
     out = fs.run(feats, st)
     draws = Draws(11, 73, model.config.draw_smoothing)
-    ctx = ContextState(context_indices(FeatureConfig().names), SAMPLING["context"], 28)
+    ctx = ContextState(
+        context_indices(FeatureConfig().names), SAMPLING["context"], 28, window, bool(window)
+    )
     s = model.init_state(1)
     ref = []
     for f in feats:

@@ -317,6 +317,40 @@ def test_a_sampling_model_with_context_and_genre_head_trains_and_dances(tmp_path
         train_model(seqs[:1], seqs[2:], mc, tiny_train(), DWM23, progress=False)
 
 
+def test_a_model_with_a_window_context_trains_on_it_and_dances(tmp_path: Path) -> None:
+    from livedance.features import FeatureConfig
+    from livedance.model.checkpoint import save_checkpoint
+    from livedance.model.dancer import Dancer
+    from livedance.model.sampling import context_indices, music_context
+    from livedance.train.loop import compute_norm, prepare, stretched_contexts
+
+    seqs = dwm_sequences(4)
+    seqs[1].genre = "C"
+    seqs[3].genre = "C"
+    mc = ModelConfig(n_features=28, pose_dim=73, mixtures=2, context=3, genre_input=2,
+                     context_means=True, context_window=20, context_stds=True, **TINY)  # fmt: skip
+    assert mc.context_dim == 6 + 28 + 28
+    norm = compute_norm(seqs[:2], DWM23)
+    data = prepare(seqs[:2], norm, DWM23, 3, True, 20, True)
+    f = ((seqs[0].features - norm.feature_mean) / norm.feature_std).astype(np.float32)
+    want = music_context(f, context_indices(FeatureConfig().names), 3, True, 20, True)
+    np.testing.assert_array_equal(data[0].features[:, 28:].numpy(), want)  # the window's form
+    more = stretched_contexts(data, (0.8,), norm, mc)
+    assert [c.shape[1] for c, _ in more] == [mc.context_dim]
+    res = train_model(seqs[:2], seqs[2:], mc, tiny_train(genre_stretch=(0.8,)), DWM23,
+                      progress=False)  # fmt: skip
+    assert tuple(res.model.genre_w.shape) == (mc.context_dim, 2)
+    path = save_checkpoint(tmp_path / "w.pt", res.model, skeleton=DWM23,
+                           feature_config=FeatureConfig(), norm=res.norm, rig=res.rig)  # fmt: skip
+    fast, slow = Dancer(load_checkpoint(path)), Dancer(load_checkpoint(path), fast=False)
+    assert fast.fast is not None and slow.fast is None
+    a, _ = fast.generate(seqs[2].features, seed=3)
+    b, _ = slow.generate(seqs[2].features, seed=3)
+    assert a.shape == (60, 23, 3) and np.isfinite(a).all()
+    np.testing.assert_allclose(a, b, atol=1e-3)  # the compiled window context is the reference's
+    assert fast.music_genre(seqs[2].features).shape == (60, 2)
+
+
 def unit_norm(pose_dim: int) -> Normalisation:
     """Normalisation that leaves 28 features and ``pose_dim`` pose channels as they are."""
     ones, zeros = np.ones(pose_dim, np.float32), np.zeros(pose_dim, np.float32)

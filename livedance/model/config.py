@@ -41,6 +41,11 @@ class ModelConfig:
     context: int = 0  # > 0: a slow music context (autocorrelation at this many lags of log RMS
     #   and onset strength, livedance.model.sampling) is an extra input; 0: none
     context_means: bool = False  # the context also carries every feature's weighted mean
+    context_window: int = 0  # > 0: the context's summaries are over the last this many frames,
+    #   each weighing the same (more than the longest lag, 2 * context); 0: exponentially
+    #   weighted over sampling.CONTEXT_TAU frames
+    context_stds: bool = False  # with context_window and context_means: every feature's
+    #   spread over the window too, after its mean
     genre_input: int = 0  # > 0 (with context): the model reads the probabilities of this many
     #   genres from a fixed linear estimator over the music context (fitted on the train songs)
     genre_to_decoder: bool = False  # with genre_input: the decoder reads the genre
@@ -118,9 +123,16 @@ class ModelConfig:
             self.genre_input and self.arch in ("lstm-sa", "lstm", "am")
         ):
             raise ValueError("genre_to_decoder needs genre_input and an LSTM decoder")
-        for name in ("mixtures", "context", "genres", "genre_input"):
+        for name in ("mixtures", "context", "context_window", "genres", "genre_input"):
             if int(getattr(self, name)) < 0:
                 raise ValueError(f"{name} must not be negative, not {getattr(self, name)}")
+        if self.context_window and not (self.context and self.context_window > 2 * self.context):
+            raise ValueError(
+                f"context_window ({self.context_window}) needs a music context and must exceed "
+                f"its longest lag (2 * context = {2 * self.context})"
+            )
+        if self.context_stds and not (self.context_window and self.context_means):
+            raise ValueError("context_stds needs context_window and context_means")
         if float(self.feedback_noise) < 0 or (self.feedback_noise and self.mixtures):
             raise ValueError("feedback_noise must be >= 0, and only for a dense head")
         if not 0.0 <= float(self.draw_smoothing) < 1.0:
@@ -186,7 +198,9 @@ class ModelConfig:
         the averages of the features)."""
         if not self.context:
             return 0
-        return len(CONTEXT_CHANNELS) * self.context + (self.n_features if self.context_means else 0)
+        means = self.n_features if self.context_means else 0
+        stds = means if self.context_window and self.context_stds else 0
+        return len(CONTEXT_CHANNELS) * self.context + means + stds
 
     @property
     def head_dim(self) -> int:

@@ -148,6 +148,8 @@ class Dancer:
                 self._ctx_channels,
                 cfg.context,
                 len(self._fmean) if cfg.context_means else 0,
+                cfg.context_window,
+                cfg.context_stds,
             )
             if cfg.context
             else None
@@ -180,7 +182,14 @@ class Dancer:
         if not cfg.genre_input:
             raise ValueError("this model has no music genre estimator (genre_input is 0)")
         x = self._normalise(self._check(features)).astype(np.float32)
-        ctx = music_context(x, self._ctx_channels, cfg.context, cfg.context_means)
+        ctx = music_context(
+            x,
+            self._ctx_channels,
+            cfg.context,
+            cfg.context_means,
+            cfg.context_window,
+            cfg.context_stds,
+        )
         w = self.checkpoint.weights
         return genre_probabilities(ctx, w["genre_w"], w["genre_b"], w["genre_mean"], w["genre_std"])
 

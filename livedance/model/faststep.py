@@ -140,15 +140,17 @@ class FastState:
         self.pace = fs.pace_ref.copy()  # ... and the pace prior's average pace: the data's
         self.genre_lean = fs.lean_targets.copy()  # ... the pieces' lean: on target to start
         self.genre_avg = np.zeros(len(fs.pace_targets), np.float32)  # ... the steady genre
-        C, NL = len(fs.ctx_ch), len(fs.ctx_lags)
+        C, NL, W = len(fs.ctx_ch), len(fs.ctx_lags), fs.ctx_window
         self.ctx_mean = np.zeros(C)  # the music context: weighted means, variances ...
-        self.ctx_var = np.zeros(C)
-        self.ctx_cov = np.zeros((C, NL))  # ... lagged covariances
-        self.ctx_ring = np.zeros((C, (int(fs.ctx_lags[-1]) if NL else 0) + 1))  # centred values
+        self.ctx_var = np.zeros(C)  # (a window: the sums of the values, of their squares ...)
+        self.ctx_cov = np.zeros((C, NL))  # ... lagged covariances (products)
+        L = W if W else (int(fs.ctx_lags[-1]) if NL else 0)
+        self.ctx_ring = np.zeros((C, L + 1))  # centred values (a window: the values)
         self.ctx_pos = np.zeros(2, np.int64)  # newest ring column, frames seen
-        self.ctx_fmean = np.zeros(
-            fs.F if NL and fs.context_means else 0
-        )  # every feature's weighted mean
+        nf = fs.F if NL and fs.context_means else 0
+        self.ctx_fmean = np.zeros(nf)  # every feature's weighted mean (a window: sum)
+        self.ctx_fring = np.zeros((nf if W else 0, W + 1))  # a window: every feature's values
+        self.ctx_fsq = np.zeros(nf if W and fs.context_stds else 0)  # ... and sums of squares
 
     def seed(self, seed: int) -> None:
         """Draw from the stream of ``seed``, from its start."""
@@ -196,6 +198,8 @@ class FastStep:
         self.ctx_lags = context_lags(cfg.context)
         self.ctx_a = float(np.exp(-1.0 / CONTEXT_TAU))
         self.context_means = cfg.context_means
+        self.ctx_window = int(cfg.context_window)
+        self.context_stds = cfg.context_stds
         if cfg.genre_input:
             self.genre_w = _f32(w("genre_w"))  # (C, G)
             self.genre_b = _f32(w("genre_b"))
@@ -327,6 +331,9 @@ class FastStep:
             st.ctx_ring,
             st.ctx_pos,
             st.ctx_fmean,
+            self.ctx_window,
+            st.ctx_fring,
+            st.ctx_fsq,
             self.genre_w,
             self.genre_b,
             self.genre_mean,

@@ -245,6 +245,62 @@ def _context(x, ch, lags, a, mean, var, cov, ring, pos, fmean, out):
 
 
 @_jit
+def _context_window(x, ch, lags, W, s1, s2, sl, ring, pos, fring, fs, fsq, out):
+    """One frame of the music context over the last ``W`` frames into ``out`` (C * lags + F
+    [+ F],), as ``sampling.ContextState`` with a window: running sums of the values, their
+    squares and lagged products (and of every feature, and its square), the frame ``W`` back
+    leaving them; then the lagged autocorrelations, every feature's mean [and spread]."""
+    C, NL = sl.shape
+    L1 = ring.shape[1]
+    p = (pos[0] + 1) % L1
+    pos[0] = p
+    pos[1] += 1
+    seen = pos[1]
+    full = seen > W
+    q = (p - W) % L1  # the frame that leaves
+    n = np.float64(min(seen, W))
+    for c in range(C):
+        v = np.float64(x[ch[c]])
+        ring[c, p] = v
+        old = ring[c, q]
+        s1[c] = s1[c] + v
+        s2[c] = s2[c] + v * v
+        for i in range(NL):
+            lag = lags[i]
+            if lag < seen:
+                sl[c, i] = sl[c, i] + v * ring[c, (p - lag) % L1]
+        if full:
+            s1[c] = s1[c] - old
+            s2[c] = s2[c] - old * old
+            for i in range(NL):
+                sl[c, i] = sl[c, i] - ring[c, (p - W + lags[i]) % L1] * old
+        m = s1[c] / n
+        var = s2[c] / n - m * m
+        for i in range(NL):
+            lag = lags[i]
+            ac = 0.0
+            if lag < n:
+                ac = (sl[c, i] / max(n - lag, 1.0) - m * m) / (var + _EPS)
+            out[c * NL + i] = np.float32(ac)
+    NF = fs.shape[0]
+    for f in range(NF):
+        v = np.float64(x[f])
+        fring[f, p] = v
+        fs[f] = fs[f] + v
+        if fsq.shape[0] > 0:
+            fsq[f] = fsq[f] + v * v
+        if full:
+            gone = fring[f, q]
+            fs[f] = fs[f] - gone
+            if fsq.shape[0] > 0:
+                fsq[f] = fsq[f] - gone * gone
+        fm = fs[f] / n
+        out[C * NL + f] = np.float32(fm)
+        if fsq.shape[0] > 0:
+            out[C * NL + NF + f] = np.float32(math.sqrt(max(fsq[f] / n - fm * fm, 0.0)))
+
+
+@_jit
 def _genre(ctx, gw, gb, gm, gs, out):
     """The fixed genre estimator: softmax(((ctx - gm) / gs) @ gw + gb) into ``out`` (G,)."""
     G = gb.shape[0]
@@ -327,6 +383,9 @@ def run_frames(
     ctx_ring,
     ctx_pos,
     ctx_fmean,
+    ctx_window,
+    ctx_fring,
+    ctx_fsq,
     gw,
     gb,
     gm,
@@ -376,7 +435,8 @@ def run_frames(
     e0x, e0h, erx, erh = ew
     d0x, d0h, drx, drh = dw
     z = np.empty(4 * H, np.float32)
-    NC = ctx_cov.shape[0] * ctx_cov.shape[1] + ctx_fmean.shape[0] if ctx_lags.shape[0] > 0 else 0
+    NC = ctx_cov.shape[0] * ctx_cov.shape[1] + ctx_fmean.shape[0] + ctx_fsq.shape[0]
+    NC = NC if ctx_lags.shape[0] > 0 else 0
     G = gb.shape[0]
     xe = np.empty(F + NC + G + P, np.float32)
     ctx = np.empty(NC, np.float32)
@@ -390,7 +450,11 @@ def run_frames(
     yr = np.empty(head_b.shape[0], np.float32)
     for t in range(T):
         xe[:F] = frames[t]
-        if NC > 0:
+        if NC > 0 and ctx_window > 0:
+            _context_window(frames[t], ctx_ch, ctx_lags, ctx_window, ctx_mean, ctx_var, ctx_cov,
+                            ctx_ring, ctx_pos, ctx_fring, ctx_fmean, ctx_fsq, ctx)  # fmt: skip
+            xe[F : F + NC] = ctx
+        elif NC > 0:
             _context(frames[t], ctx_ch, ctx_lags, ctx_a, ctx_mean, ctx_var, ctx_cov, ctx_ring,
                      ctx_pos, ctx_fmean, ctx)  # fmt: skip
             xe[F : F + NC] = ctx

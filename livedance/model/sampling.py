@@ -17,8 +17,12 @@ seconds of the song, the metre that separates a waltz from a cha-cha
 weighted autocorrelation at lags ``2, 4, ..., 2 * context`` frames, divided by the weighted
 variance (so in -1..1), with a time constant of ``CONTEXT_TAU`` frames, followed (``context_means``) by the
 same exponentially weighted mean of every feature (the song's timbre and tempo of the last seconds).
-It costs ``O(lags + features)`` per frame and a fixed ring buffer, so the step stays
-constant-cost. A model with ``genre_input`` also runs a fixed linear genre estimator over the
+With a ``window`` (``ModelConfig.context_window``) the same summaries are over the last
+``window`` frames, each weighing the same, rather than decaying: the autocorrelations are the
+window's lagged means of products less its squared mean, divided by its variance, and
+``stds`` adds every feature's spread over the window after its mean (the summaries the shared
+note's song classifier uses, over 10-s windows). Running sums, with a ring buffer of the window,
+keep either form at ``O(lags + features)`` per frame, so the step stays constant-cost. A model with ``genre_input`` also runs a fixed linear genre estimator over the
 context (fitted on the training songs' music, ``fit_genre_estimator``) and reads its
 probabilities.
 """
@@ -136,27 +140,46 @@ def context_lags(context: int) -> np.ndarray:
 
 
 class ContextState:
-    """Where the music context of one stream stands; ``update`` is one frame (the reference)."""
+    """Where the music context of one stream stands; ``update`` is one frame (the reference).
 
-    def __init__(self, channels: np.ndarray, context: int, n_features: int = 0) -> None:
+    ``window`` 0: exponentially weighted over ``CONTEXT_TAU`` frames; ``window`` > 0 (more than
+    the longest lag): over the last ``window`` frames alike, with every feature's spread too if
+    ``stds`` (and ``n_features``)."""
+
+    def __init__(
+        self,
+        channels: np.ndarray,
+        context: int,
+        n_features: int = 0,
+        window: int = 0,
+        stds: bool = False,
+    ) -> None:
         self.channels = np.asarray(channels, np.int64)
         self.fmean = np.zeros(n_features)
+        self.fsq = np.zeros(n_features if window and stds else 0)  # the window's sums of squares
         self.lags = context_lags(context)
+        self.window = int(window)
         C, L = len(self.channels), int(self.lags[-1]) if context else 0
+        if self.window and self.window <= L:
+            raise ValueError(f"a context window of {window} frames must exceed the lag {L}")
         self.a = float(np.exp(-1.0 / CONTEXT_TAU))
-        self.mean = np.zeros(C)
-        self.var = np.zeros(C)
-        self.cov = np.zeros((C, len(self.lags)))
-        self.ring = np.zeros((C, L + 1))  # centred values, newest at index pos
+        self.mean = np.zeros(C)  # window: the sums of the values
+        self.var = np.zeros(C)  # ... of their squares
+        self.cov = np.zeros((C, len(self.lags)))  # ... of their lagged products
+        # centred values (window: the values), newest at index pos
+        self.ring = np.zeros((C, (self.window if self.window else L) + 1))
+        self.fring = np.zeros((n_features if self.window else 0, self.window + 1))
         self.pos = 0
         self.seen = 0
 
     @property
     def dim(self) -> int:
-        return len(self.channels) * len(self.lags) + len(self.fmean)
+        return len(self.channels) * len(self.lags) + len(self.fmean) + len(self.fsq)
 
     def update(self, x: np.ndarray) -> np.ndarray:
-        """One normalised feature frame (F,) -> the context (C * lags,) float32."""
+        """One normalised feature frame (F,) -> the context (C * lags [+ F [+ F]],) float32."""
+        if self.window:
+            return self._update_window(x)
         a, b = self.a, 1.0 - self.a
         v = x[self.channels].astype(np.float64)
         self.mean = a * self.mean + b * v
@@ -174,12 +197,59 @@ class ContextState:
         ac = (self.cov / (self.var[:, None] + CONTEXT_EPS)).reshape(-1)
         return np.concatenate([ac, self.fmean]).astype(np.float32)
 
+    def _update_window(self, x: np.ndarray) -> np.ndarray:
+        """``update`` over the last ``window`` frames: the frame's values and products join the
+        running sums, and the frame ``window`` back leaves them (as ``kernel._context_window``)."""
+        W, L1 = self.window, self.ring.shape[1]
+        v = x[self.channels].astype(np.float64)
+        self.pos = (self.pos + 1) % L1
+        self.ring[:, self.pos] = v
+        self.seen += 1
+        full = self.seen > W  # the frame W back leaves the window
+        old = self.ring[:, (self.pos - W) % L1]
+        self.mean = self.mean + v
+        self.var = self.var + v * v
+        new = v[:, None] * self.ring[:, (self.pos - self.lags) % L1]  # (C, lags)
+        self.cov = self.cov + np.where(self.lags[None] < self.seen, new, 0.0)
+        if full:
+            self.mean = self.mean - old
+            self.var = self.var - old * old
+            self.cov = self.cov - self.ring[:, (self.pos - W + self.lags) % L1] * old[:, None]
+        n = float(min(self.seen, W))
+        m = self.mean / n
+        var = self.var / n - m * m
+        pairs = np.maximum(n - self.lags, 1.0)  # the window's pairs a lag apart (none: 0)
+        ac = (self.cov / pairs - (m * m)[:, None]) / (var[:, None] + CONTEXT_EPS)
+        ac = np.where(self.lags[None] < n, ac, 0.0).reshape(-1)
+        out = [ac]
+        if len(self.fmean):
+            f = x.astype(np.float64)
+            self.fring[:, self.pos] = f
+            self.fmean = self.fmean + f
+            if len(self.fsq):
+                self.fsq = self.fsq + f * f
+            if full:
+                gone = self.fring[:, (self.pos - W) % L1]
+                self.fmean = self.fmean - gone
+                if len(self.fsq):
+                    self.fsq = self.fsq - gone * gone
+            fm = self.fmean / n
+            out.append(fm)
+            if len(self.fsq):
+                out.append(np.sqrt(np.maximum(self.fsq / n - fm * fm, 0.0)))
+        return np.concatenate(out).astype(np.float32)
+
 
 def music_context(
-    features: np.ndarray, channels: np.ndarray, context: int, means: bool = True
+    features: np.ndarray,
+    channels: np.ndarray,
+    context: int,
+    means: bool = True,
+    window: int = 0,
+    stds: bool = False,
 ) -> np.ndarray:
-    """The context of every frame of a stream from a fresh state: (T, F) -> (T, C * lags [+ F])."""
-    st = ContextState(channels, context, features.shape[1] if means else 0)
+    """The context of every frame of a stream from a fresh state: (T, F) -> (T, dim)."""
+    st = ContextState(channels, context, features.shape[1] if means else 0, window, stds)
     return np.stack([st.update(f) for f in features]) if len(features) else np.zeros((0, st.dim))
 
 

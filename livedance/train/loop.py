@@ -332,17 +332,24 @@ def compute_norm(seqs: list, skeleton: Skeleton) -> Normalisation:
 
 
 def prepare(
-    seqs: list, norm: Normalisation, skeleton: Skeleton, context: int = 0, means: bool = False
+    seqs: list,
+    norm: Normalisation,
+    skeleton: Skeleton,
+    context: int = 0,
+    means: bool = False,
+    window: int = 0,
+    stds: bool = False,
 ) -> list[Prepared]:
     """Normalised tensors of every sequence; with ``context`` the music context (computed from
-    the start of each song, as a live stream would) follows the features."""
+    the start of each song, as a live stream would; ``sampling.music_context`` with ``means``,
+    ``window`` and ``stds``) follows the features."""
     out = []
     channels = context_indices(FeatureConfig().names) if context else None
     for s in seqs:
         p, m = encode_poses(s.poses, s.mask, s.root, skeleton)
         f = (s.features - norm.feature_mean) / norm.feature_std
         if channels is not None:
-            ctx = music_context(f.astype(np.float32), channels, context, means)
+            ctx = music_context(f.astype(np.float32), channels, context, means, window, stds)
             f = np.concatenate([f, ctx], 1)
         p = np.where(m, (p - norm.pose_mean) / norm.pose_std, 0.0)
         out.append(
@@ -600,7 +607,9 @@ def stretched_contexts(
         f = d.features[:, :F].numpy()
         for rate in rates:
             x = stretch_features(f, rate, names, norm.feature_mean, norm.feature_std)
-            out.append((music_context(x, channels, config.context, config.context_means), d.genre))
+            ctx = music_context(x, channels, config.context, config.context_means,
+                                config.context_window, config.context_stds)  # fmt: skip
+            out.append((ctx, d.genre))
     return out
 
 
@@ -634,8 +643,10 @@ def train_model(
     if cfg.ground_data:
         train, val = grounded(train), grounded(val)
     norm = compute_norm(train, skeleton)
-    tr = prepare(train, norm, skeleton, model_config.context, model_config.context_means)
-    va = prepare(val, norm, skeleton, model_config.context, model_config.context_means)
+    form = (model_config.context, model_config.context_means, model_config.context_window,
+            model_config.context_stds)  # fmt: skip
+    tr = prepare(train, norm, skeleton, *form)
+    va = prepare(val, norm, skeleton, *form)
     genre_ids = None
     names = sorted({d.genre for d in tr})
     genre_of = [names.index(d.genre) for d in tr]  # each training dance's genre, by index
