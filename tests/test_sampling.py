@@ -113,6 +113,15 @@ def test_a_window_context_is_the_last_frames_summaries_and_the_kernel_s_too() ->
     for f in x:  # the compiled step's context, frame by frame, against the reference
         _context_window(f, ch, lags, W, k[0], k[1], k[2], k[3], k[4], fk[0], fk[1], fk[2], out)
         np.testing.assert_allclose(out, st.update(f), rtol=1e-5, atol=1e-5)
+    long = np.random.default_rng(5).normal(size=(60000, 28)).astype(np.float32) * 3 + 20
+    for f in long:  # 40 minutes far off zero: the running sums do not drift from the window's
+        _context_window(f, ch, lags, W, k[0], k[1], k[2], k[3], k[4], fk[0], fk[1], fk[2], out)
+    w = long[-W:].astype(np.float64)
+    np.testing.assert_allclose(out[16 : 16 + 28], w.mean(0), rtol=1e-6)
+    np.testing.assert_allclose(out[16 + 28 :], w.std(0), rtol=1e-4)
+    m, v = w[:, ch[1]].mean(), w[:, ch[1]].var()
+    want = ((w[6:, ch[1]] * w[:-6, ch[1]]).mean() - m * m) / (v + 1e-3)
+    assert out[8 + 2] == pytest.approx(want, abs=1e-3)  # channel 1, lag 6
     means = music_context(x, ch, 8, True, W)  # the spread is optional
     np.testing.assert_array_equal(means, c[:, : 16 + 28])
     with pytest.raises(ValueError, match="must exceed the lag 16"):
