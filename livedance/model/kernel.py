@@ -217,6 +217,16 @@ def _play(yr, Q, M, book, pfade, pjoin, pst, poff, pvel, wv, temperature, match,
     pst[1] = (at + 1) % pfade.shape[0]
 
 
+@_jit_inlined
+def _ring_next(pos, L1):
+    """The music context's ring moves on a column: (its newest column, the frames seen), with
+    ``pos`` (newest column, frames seen) updated."""
+    p = (pos[0] + 1) % L1
+    pos[0] = p
+    pos[1] += 1
+    return p, pos[1]
+
+
 @_jit
 def _context(x, ch, lags, a, mean, var, cov, ring, pos, fmean, out):
     """One frame of the music context into ``out`` (C * lags + F,), as
@@ -224,10 +234,7 @@ def _context(x, ch, lags, a, mean, var, cov, ring, pos, fmean, out):
     b = 1.0 - a
     C, NL = cov.shape
     L1 = ring.shape[1]
-    p = (pos[0] + 1) % L1
-    pos[0] = p
-    pos[1] += 1
-    seen = pos[1]
+    p, seen = _ring_next(pos, L1)
     for c in range(C):
         v = np.float64(x[ch[c]])
         mean[c] = a * mean[c] + b * v
@@ -252,10 +259,7 @@ def _context_window(x, ch, lags, W, s1, s2, sl, ring, pos, fring, fs, fsq, out):
     leaving them; then the lagged autocorrelations, every feature's mean [and spread]."""
     C, NL = sl.shape
     L1 = ring.shape[1]
-    p = (pos[0] + 1) % L1
-    pos[0] = p
-    pos[1] += 1
-    seen = pos[1]
+    p, seen = _ring_next(pos, L1)
     full = seen > W
     q = (p - W) % L1  # the frame that leaves
     n = np.float64(min(seen, W))
