@@ -193,6 +193,12 @@ class ModelConfig:
         return asdict(self)
 
     @property
+    def context_form(self) -> tuple[int, bool, int, bool]:
+        """The music context's form, as ``sampling.music_context`` takes it after the features
+        and channels: (context, context_means, context_window, context_stds)."""
+        return (self.context, self.context_means, self.context_window, self.context_stds)
+
+    @property
     def context_dim(self) -> int:
         """Extra input channels of the music context (``sampling.CONTEXT_CHANNELS`` x lags, then
         the averages of the features)."""

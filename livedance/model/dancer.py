@@ -182,14 +182,7 @@ class Dancer:
         if not cfg.genre_input:
             raise ValueError("this model has no music genre estimator (genre_input is 0)")
         x = self._normalise(self._check(features)).astype(np.float32)
-        ctx = music_context(
-            x,
-            self._ctx_channels,
-            cfg.context,
-            cfg.context_means,
-            cfg.context_window,
-            cfg.context_stds,
-        )
+        ctx = music_context(x, self._ctx_channels, *cfg.context_form)
         w = self.checkpoint.weights
         return genre_probabilities(ctx, w["genre_w"], w["genre_b"], w["genre_mean"], w["genre_std"])
 

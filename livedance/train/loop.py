@@ -607,9 +607,7 @@ def stretched_contexts(
         f = d.features[:, :F].numpy()
         for rate in rates:
             x = stretch_features(f, rate, names, norm.feature_mean, norm.feature_std)
-            ctx = music_context(x, channels, config.context, config.context_means,
-                                config.context_window, config.context_stds)  # fmt: skip
-            out.append((ctx, d.genre))
+            out.append((music_context(x, channels, *config.context_form), d.genre))
     return out
 
 
@@ -643,10 +641,8 @@ def train_model(
     if cfg.ground_data:
         train, val = grounded(train), grounded(val)
     norm = compute_norm(train, skeleton)
-    form = (model_config.context, model_config.context_means, model_config.context_window,
-            model_config.context_stds)  # fmt: skip
-    tr = prepare(train, norm, skeleton, *form)
-    va = prepare(val, norm, skeleton, *form)
+    tr = prepare(train, norm, skeleton, *model_config.context_form)
+    va = prepare(val, norm, skeleton, *model_config.context_form)
     genre_ids = None
     names = sorted({d.genre for d in tr})
     genre_of = [names.index(d.genre) for d in tr]  # each training dance's genre, by index
