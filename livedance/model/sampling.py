@@ -22,9 +22,9 @@ With a ``window`` (``ModelConfig.context_window``) the same summaries are over t
 window's lagged means of products less its squared mean, divided by its variance, and
 ``stds`` adds every feature's spread over the window after its mean (the summaries the shared
 note's song classifier uses, over 10-s windows). Running sums, with a ring buffer of the window,
-keep either form at ``O(lags + features)`` per frame, so the step stays constant-cost. A model with ``genre_input`` also runs a fixed linear genre estimator over the
-context (fitted on the training songs' music, ``fit_genre_estimator``) and reads its
-probabilities.
+keep either form at ``O(lags + features)`` per frame, so the step stays constant-cost. A model
+with ``genre_input`` also runs a fixed linear genre estimator over the context (fitted on the
+training songs' music, ``fit_genre_estimator``) and reads its probabilities.
 """
 
 from __future__ import annotations
