@@ -158,12 +158,19 @@ def _diversity_ratio(dances: list, seqs: list, reference, fps: float) -> float:
     return ev.song_diversity(kin, reference) / ev.song_diversity(real, reference)
 
 
+def _estimator_genres(dancer) -> list[str] | None:
+    """The genre codes of the model's music genre estimator's outputs (the training split's,
+    sorted), or None for a model without one."""
+    codes = (dancer.checkpoint.training or {}).get("genres")
+    return codes if dancer.config.genre_input and codes else None
+
+
 def music_genre_lines(dancer, seqs: list) -> list[str]:
     """What the model's music genre estimator hears in each song (``Dancer.music_genre``): the
     genre it names most over the frames after the first ``CONTEXT_WARMUP`` (its averages warm
     up), with the share of those frames; none for a model without one."""
-    codes = (dancer.checkpoint.training or {}).get("genres")
-    if not dancer.config.genre_input or not codes:
+    codes = _estimator_genres(dancer)
+    if not codes:
         return []
     heard = []
     for s in seqs:
@@ -185,8 +192,8 @@ def music_switch_lines(dancer, groups: list[list]) -> list[str]:
     switch rule (``genre.follow_delay``) on its reading once a second, from a fresh stream. A
     dance that follows the estimator can follow a switch no sooner; none for a model without
     one."""
-    codes = (dancer.checkpoint.training or {}).get("genres")
-    if not dancer.config.genre_input or not codes:
+    codes = _estimator_genres(dancer)
+    if not codes:
         return []
     fps = dancer.fps
     heard = []
