@@ -110,6 +110,18 @@ class FeatureConfig:
         """Index of the dimension called ``name``."""
         return self.names.index(name)
 
+    def level_change(self) -> np.ndarray:
+        """(dim,) float64: how much each feature rises when the music is one decibel louder
+        (above the floors, below full scale): ``log_rms`` (log10 of an amplitude) by 1/20 and
+        ``mfcc_0`` by sqrt(n_filters)/20 (log10 mel energies of the magnitude spectrum, and the
+        orthonormal DCT's first row is 1/sqrt(n_filters)); every other MFCC, the beat and the
+        tempo not at all (the onset strength barely, not modelled: 0.4 of its 5 at -20 dB). A
+        microphone hears a song at the level the room plays it."""
+        out = np.zeros(self.dim, np.float64)
+        out[self.index("log_rms")] = 1.0 / 20.0
+        out[self.index("mfcc_0")] = np.sqrt(self.n_filters) / 20.0
+        return out
+
     def to_dict(self) -> dict:
         return asdict(self)
 

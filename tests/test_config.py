@@ -63,6 +63,10 @@ def test_empty_file_gives_defaults(tmp_path: Path) -> None:
         ('[train]\ngenre_stretch = "fast"\n', "genre_stretch must be a list of positive"),
         ("[train]\ngenre_prior = 1.5\n", "genre_prior must be in 0..1, not 1.5"),
         ("[train]\ngenre_prior = -0.25\n", "genre_prior must be in 0..1"),
+        ("[train]\nlevel_db = -6.0\n", "level_db must be in 0..60 dB, not -6.0"),
+        ("[train]\nlevel_db = nan\n", "level_db must be a finite number, not nan"),
+        ("[train]\nlevel_db = 6.0\ncarry_chunks = 2\n", "level_db and train.carry_chunks"),
+        ('[train]\ngenre_level_free = "yes"\n', "genre_level_free must be of type bool"),
     ],
 )
 def test_bad_configs_name_the_problem(tmp_path: Path, text: str, message: str) -> None:

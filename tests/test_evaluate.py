@@ -245,6 +245,47 @@ def tiny_checkpoint(tmp_path_factory) -> Path:
     return path
 
 
+def test_how_much_genre_is_left_at_other_levels() -> None:
+    import dataclasses
+    import re
+
+    from livedance.eval import genre as G
+    from livedance.eval.sampled import LEVELS_DB, music_level_lines
+    from livedance.model import DETERMINISTIC_MODEL, SAMPLING_MODEL
+    from livedance.model.dancer import load_dancer
+    from livedance.model.sampling import CONTEXT_WARMUP
+
+    songs = [dataclasses.replace(synthetic(f"s_{i}", 300 + 20 * i, 20 + i), genre=g)
+             for i, g in enumerate("CWR")]  # fmt: skip
+    clf = G.fit([s.poses for s in songs], [s.genre for s in songs], DWM23, FPS)
+    dancer = load_dancer(SAMPLING_MODEL)
+    made = []
+
+    def generate(f: np.ndarray) -> np.ndarray:
+        made.append(f)
+        return dancer.generate(f, seed=0)[0]
+
+    (line,) = music_level_lines(dancer, songs, clf, generate)
+    found = re.findall(r"([+-]\d+) dB: the estimator names (\d) and the dances are (\d) of 3", line)
+    assert [float(db) for db, _, _ in found] == list(LEVELS_DB)
+    change = dancer.feature_config.level_change().astype(np.float32)
+    codes = dancer.checkpoint.training["genres"]
+    for (_, heard, danced), level in zip(found, LEVELS_DB):
+        fs = [s.features + np.float32(level) * change for s in songs]
+        names = [codes[int(np.bincount(dancer.music_genre(f)[CONTEXT_WARMUP:].argmax(1)).argmax())]
+                 for f in fs]  # fmt: skip
+        assert int(heard) == sum(n == s.genre for n, s in zip(names, songs))
+        dances = [clf.classify(dancer.generate(f, seed=0)[0]) for f in fs]
+        assert int(danced) == sum(d == s.genre for d, s in zip(dances, songs))
+    # the level moved log_rms and mfcc_0 alone, by the decibels asked
+    k = dancer.feature_config.index("log_rms")
+    np.testing.assert_allclose(
+        made[0][:, k] - songs[0].features[:, k], LEVELS_DB[0] / 20, rtol=1e-5
+    )
+    assert np.count_nonzero((made[0] - songs[0].features).any(0)) == 2
+    assert music_level_lines(load_dancer(DETERMINISTIC_MODEL), songs, clf, generate) == []
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not DATA.is_dir(), reason="shared dataset not present")
 def test_eval_command_on_the_dataset(tiny_checkpoint: Path, tmp_path: Path, capsys) -> None:

@@ -751,6 +751,97 @@ def test_the_genre_estimator_also_hears_the_rarer_genres_at_other_tempi() -> Non
                     DWM23, progress=False)  # fmt: skip
 
 
+def test_level_offsets_are_what_the_extractor_hears_at_another_level() -> None:
+    from helpers import music
+
+    from livedance.features import FeatureConfig, FeatureExtractor
+    from livedance.train.augment import level_offsets
+
+    cfg = FeatureConfig()
+    noise = np.random.default_rng(1).standard_normal(6 * cfg.samplerate).astype(np.float32)
+    x = 0.4 * music(6.0, cfg.samplerate)[:, 0] + 0.02 * noise  # every mel band above the floor
+
+    def heard(gain: float) -> np.ndarray:
+        ex = FeatureExtractor(cfg)
+        return np.concatenate([ex.push(x * np.float32(gain)), ex.flush()])
+
+    db = -12.0  # the same song 12 dB quieter (below full scale both: the extractor clips)
+    change = heard(10 ** (db / 20)) - heard(1.0)
+    per_db = level_offsets(cfg, np.ones(cfg.dim))
+    for name in ("log_rms", "mfcc_0"):
+        k = cfg.index(name)
+        assert per_db[k] != 0
+        np.testing.assert_allclose(change[:, k], db * per_db[k], atol=2e-3)
+    for k in [*range(1, cfg.n_mfcc), cfg.index("beat"), cfg.index("bpm")]:
+        assert per_db[k] == 0
+        np.testing.assert_allclose(change[:, k], 0.0, atol=2e-3)  # the timbre and the beat stay
+    std = np.full(cfg.dim, 2.0)  # in normalised units: the change over the feature's spread
+    np.testing.assert_allclose(level_offsets(cfg, std), per_db / 2)
+
+
+def test_the_level_free_estimator_and_the_chunks_at_other_levels() -> None:
+    from livedance.model.sampling import fit_genre_estimator, genre_probabilities
+    from livedance.train.loop import (
+        compute_norm,
+        level_context_columns,
+        level_shift,
+        level_vector,
+        prepare,
+    )
+
+    seqs = dwm_sequences(4)
+    seqs[1].genre = "C"
+    mc = ModelConfig(n_features=28, pose_dim=73, mixtures=2, context=3, genre_input=2,
+                     context_means=True, context_window=20, context_stds=True,
+                     **TINY)  # fmt: skip
+    norm = compute_norm(seqs, DWM23)
+    data = prepare(seqs, norm, DWM23, *mc.context_form)
+    F, C = mc.n_features, mc.context_dim
+    cols = level_context_columns(mc)
+    assert cols == [2 * 3 + 0, 2 * 3 + 20]  # the means of mfcc_0 and log_rms
+    levels = level_vector(norm, mc).numpy()
+    assert levels.shape == (F + C,) and np.count_nonzero(levels) == 4
+    # a song played 6 dB louder: its features and its context's means and spreads move by the
+    # vector (the autocorrelations, which it leaves as they are, move too: not checked)
+    f = data[0].features.numpy()
+    up = Normalisation(norm.feature_mean - 6.0 * levels[:F] * norm.feature_std, norm.feature_std,
+                       norm.pose_mean, norm.pose_std)  # fmt: skip
+    louder = prepare([seqs[0]], up, DWM23, *mc.context_form)[0].features.numpy()
+    kept = np.r_[0:F, F + 6 : F + C]  # all but the autocorrelations (2 channels x 3 lags)
+    np.testing.assert_allclose(louder[:, kept], (f + 6.0 * levels)[:, kept], atol=1e-4)
+    assert (levels[F : F + 6] == 0).all()
+    # the level-free fit reads nothing of the level
+    ctx = [d.features[:, F:].numpy() for d in data]
+    labels = [0 if d.genre == "C" else 1 for d in data]
+    w, b, mean, std = fit_genre_estimator(ctx, labels, 2, skip=5, every=1, exclude=cols)
+    assert (w[cols] == 0).all() and (mean[cols] == 0).all() and (std[cols] == 1).all()
+    shifted = ctx[0].copy()
+    shifted[:, cols] += 5.0
+    np.testing.assert_allclose(genre_probabilities(shifted, w, b, mean, std),
+                               genre_probabilities(ctx[0], w, b, mean, std), atol=1e-6)  # fmt: skip
+    assert (fit_genre_estimator(ctx, labels, 2, skip=5, every=1)[0][cols] != 0).any()
+    # the chunks' levels: one per chunk, within the range
+    rng = np.random.default_rng(0)
+    shift = level_shift(64, 12.0, torch.from_numpy(levels), rng).numpy()
+    assert shift.shape == (64, 1, F + C)
+    db = shift[:, 0, F - 8] / levels[F - 8]  # log_rms's column gives each chunk's level
+    assert np.abs(db).max() <= 12.0 and np.abs(db).max() > 8.0 and db.std() > 4.0
+    np.testing.assert_allclose(shift[:, 0], db[:, None] * levels[None], rtol=1e-5, atol=1e-6)
+    # in training: the estimator's level weights are 0, and the network trains on other levels
+    plain = train_model(seqs[:2], seqs[2:], mc, tiny_train(epochs=1), DWM23, progress=False)
+    free = train_model(seqs[:2], seqs[2:], mc, tiny_train(epochs=1, genre_level_free=True),
+                       DWM23, progress=False)  # fmt: skip
+    assert (free.model.genre_w[cols] == 0).all() and (plain.model.genre_w[cols] != 0).any()
+    both = train_model(seqs[:2], seqs[2:], mc,
+                       tiny_train(epochs=1, genre_level_free=True, level_db=12.0), DWM23,
+                       progress=False)  # fmt: skip
+    assert torch.equal(both.model.genre_w, free.model.genre_w)  # the same estimator
+    assert not torch.equal(both.model.head.weight, free.model.head.weight)  # other inputs
+    with pytest.raises(ConfigError, match="genre_level_free needs model.genre_input"):
+        train_model(seqs[:2], seqs[2:], ModelConfig(n_features=28, pose_dim=73, **TINY),
+                    tiny_train(genre_level_free=True), DWM23, progress=False)  # fmt: skip
+
+
 def test_the_genre_prior_leans_the_trained_estimator_by_the_training_songs_shares() -> None:
     seqs = dwm_sequences(4)
     seqs[1].genre = "C"

@@ -186,6 +186,38 @@ def music_genre_lines(dancer, seqs: list) -> list[str]:
     ]
 
 
+LEVELS_DB = (-12.0, -6.0, 6.0)  # the levels the songs are also heard at (a room's microphone)
+
+
+def music_level_lines(dancer, seqs: list, clf, generate) -> list[str]:
+    """How much of the genre is left when every song of ``seqs`` is heard ``LEVELS_DB`` decibels
+    louder or quieter (``FeatureConfig.level_change``; a microphone hears the room's level): the
+    songs whose genre the music genre estimator names most (as ``music_genre_lines``), and the
+    generated dances (``generate``, seed 0) that the motion classifier ``clf`` names right;
+    none for a model without an estimator."""
+    codes = _estimator_genres(dancer)
+    if not codes:
+        return []
+    change = dancer.feature_config.level_change().astype(np.float32)
+    parts = []
+    for db in LEVELS_DB:
+        heard = danced = 0
+        for s in seqs:
+            f = s.features + np.float32(db) * change
+            p = dancer.music_genre(f)
+            p = p[CONTEXT_WARMUP:] if len(p) > CONTEXT_WARMUP else p[-1:]
+            heard += codes[int(np.bincount(p.argmax(1), minlength=len(codes)).argmax())] == s.genre
+            danced += clf.classify(generate(f)) == s.genre
+        parts.append(
+            f"{db:+.0f} dB: the estimator names {heard} and the dances are {danced} of "
+            f"{len(seqs)} songs' genre"
+        )
+    return [
+        "- the songs heard louder or quieter (every song's level moved, as a microphone hears a "
+        "room: `FeatureConfig.level_change`; seed 0): " + "; ".join(parts)
+    ]
+
+
 def music_switch_lines(dancer, groups: list[list]) -> list[str]:
     """When the model's music genre estimator names the second song's genre in each chain of
     two songs of every group (``genre.switch_pairs``, the chains the switch delays are of): the
@@ -364,6 +396,7 @@ def sampling_section(
         rows_t = [r[:2] + r[3:] for r in rows_t]
     lines += ["| " + " | ".join(r) + " |" for r in rows_t]
     lines += ["", "### Genre", ""] + genre_lines(g) + music_genre_lines(dancer, held)
+    lines += music_level_lines(dancer, held, clf, generate)
     lines += music_switch_lines(dancer, [list(test), val])
     if base_g is not None:
         lines += [

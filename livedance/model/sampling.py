@@ -29,6 +29,8 @@ training songs' music, ``fit_genre_estimator``) and reads its probabilities.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 GOLDEN = np.uint64(0x9E3779B97F4A7C15)
@@ -273,16 +275,22 @@ def fit_genre_estimator(
     l2: float = 0.1,
     steps: int = 500,
     prior: np.ndarray | None = None,
+    exclude: Sequence[int] = (),
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Multinomial logistic regression, balanced classes, on frames ``skip, skip + every ...`` of
     each song's context (the first seconds warm the averages up): (w, b, mean, std).
 
     ``prior`` (G,), if given, is added to the fitted bias: log-odds that lean the balanced fit
-    back towards how common each genre is (``genre_prior_bias``)."""
+    back towards how common each genre is (``genre_prior_bias``). The context channels
+    ``exclude`` are left out: their weights are 0 (mean 0, std 1), so that the estimator does not
+    read them at all."""
     xs = [c[skip::every] if len(c) > skip else c[-1:] for c in contexts]
     x = np.concatenate(xs).astype(np.float64)
     y = np.concatenate([np.full(len(c), g) for c, g in zip(xs, labels)])
+    out = np.asarray(exclude, np.int64)
+    x[:, out] = 0.0
     mean, std = x.mean(0), x.std(0) + 1e-6
+    std[out] = 1.0
     xn = (x - mean) / std
     onehot = np.eye(n_genres)[y]
     counts = np.bincount(y, minlength=n_genres)

@@ -1,4 +1,5 @@
-"""Tempo-stretched copies of a song's music features, for fitting the music genre estimator.
+"""Tempo-stretched copies of a song's music features, for fitting the music genre estimator, and
+the music heard louder or quieter, for training the sampling LSTM-SA.
 
 The estimator (``sampling.fit_genre_estimator``) reads the genre from how the loudness and the
 onsets repeat over a few seconds (the music context's autocorrelations) and from the features'
@@ -11,6 +12,13 @@ is moved to its new frame (not smeared, none lost or doubled), and the tempo fea
 with the music. The timbre (the MFCCs) and the loudness stay as they were, as a dancer's music played a
 little faster would keep them. Only the estimator sees the copies; the network trains on the
 songs as they are.
+
+A microphone hears a song at whatever level the room plays it, and the training songs were
+recorded at different levels (the waltzes are quieter, so that a quiet song, or a loud one played
+softly, sounded like a waltz to the estimator). ``level_offsets`` is how the normalised features
+move one decibel louder (``FeatureConfig.level_change``: ``log_rms`` and ``mfcc_0`` alone);
+``TrainConfig.level_db`` trains the network on chunks heard at random levels, and
+``TrainConfig.genre_level_free`` fits the music genre estimator without the level.
 """
 
 from __future__ import annotations
@@ -18,6 +26,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+
+from livedance.features import FeatureConfig
 
 IMPULSES = ("onset", "beat")  # features that mark single frames: each moved to its new frame
 TEMPO = "bpm"  # the feature that is a tempo: scaled with the music
@@ -57,4 +67,10 @@ def stretch_features(
     return out.astype(np.float32)
 
 
-__all__ = ["IMPULSES", "TEMPO", "stretch_features"]
+def level_offsets(config: FeatureConfig, std: np.ndarray) -> np.ndarray:
+    """(F,) float32: how much each normalised feature (``std``: the normalisation's spread)
+    rises when the music is played one decibel louder (``FeatureConfig.level_change``)."""
+    return (config.level_change() / np.asarray(std, np.float64)).astype(np.float32)
+
+
+__all__ = ["IMPULSES", "TEMPO", "level_offsets", "stretch_features"]

@@ -90,6 +90,14 @@ class TrainConfig:
     # common each genre is among the training songs by this much (its bias plus this times the
     # log of each genre's share of the songs: 0 balanced, 1 the data's base rate)
     genre_prior: float = 0.0
+    # with model.genre_input: the music genre estimator is fit without the music's level (its
+    # weights on the context's means of log_rms and mfcc_0 are 0), so that the level a song is
+    # recorded or heard at does not name its genre (``train.augment``)
+    genre_level_free: bool = False
+    # each training chunk's music is heard up to this many dB louder or quieter (uniform, a
+    # level per chunk: ``train.augment.level_offsets``), so that the network dances the same to
+    # a song at any level; 0: as recorded
+    level_db: float = 0.0
     grad_clip: float = 1.0  # max gradient norm
     patience: int = 5  # early stopping: epochs without a better validation loss
     val_fraction: float = 0.15  # share of sequences held out for validation
@@ -153,6 +161,10 @@ class TrainConfig:
         self.genre_stretch = stretch
         if not (math.isfinite(self.genre_prior) and 0.0 <= self.genre_prior <= 1.0):
             raise ConfigError(f"train.genre_prior must be in 0..1, not {self.genre_prior}")
+        if not (math.isfinite(self.level_db) and 0.0 <= self.level_db <= 60.0):
+            raise ConfigError(f"train.level_db must be in 0..60 dB, not {self.level_db}")
+        if self.level_db and self.carry_chunks:
+            raise ConfigError("train.level_db and train.carry_chunks cannot be used together")
         if self.carry_chunks and self.burn_in:
             raise ConfigError("train.carry_chunks and train.burn_in cannot be used together")
         if self.carry_chunks and (self.grow_epochs or self.chunk_end):

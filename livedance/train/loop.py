@@ -69,6 +69,7 @@ from livedance.model.pieces import (
 from livedance.model.poses import encode_poses, pose_channel_names
 from livedance.model.rig import Rig, rig_for_training
 from livedance.model.sampling import (
+    CONTEXT_CHANNELS,
     context_indices,
     fit_genre_estimator,
     genre_prior_bias,
@@ -76,7 +77,7 @@ from livedance.model.sampling import (
     song_contexts,
 )
 from livedance.skeleton import Skeleton
-from livedance.train.augment import stretch_features
+from livedance.train.augment import level_offsets, stretch_features
 from livedance.train.config import POSE_TERM_WEIGHTS, RunConfig, TrainConfig
 from livedance.train.style import StyleCritic, autocorrelation, joint_speeds
 
@@ -585,6 +586,38 @@ def grounded(seqs: list) -> list:
     ]
 
 
+def level_context_columns(config: ModelConfig) -> list[int]:
+    """The columns of the music context (``sampling.ContextState``: the autocorrelations, then
+    with ``context_means`` every feature's mean) that carry the music's level: the means of the
+    features a level moves (``FeatureConfig.level_change``); none without the means."""
+    if not (config.context and config.context_means):
+        return []
+    first = len(CONTEXT_CHANNELS) * config.context  # the means follow the autocorrelations
+    return [first + int(k) for k in np.flatnonzero(FeatureConfig().level_change())]
+
+
+def level_vector(norm: Normalisation, config: ModelConfig) -> torch.Tensor:
+    """(F + C,) float32: how a training frame's normalised features and music context rise when
+    the music is one decibel louder (``train.augment.level_offsets``; in the context the
+    features' means, while their spreads stay). The autocorrelations are left as they are: they
+    take the window's squared mean from its products a lag apart, so a level moves them a little
+    (by 0.12 on average over DANCE_R_6 at 12 dB after its first 10 s, more in the first 10 s)."""
+    per_db = level_offsets(FeatureConfig(), norm.feature_std)
+    out = np.zeros(config.n_features + config.context_dim, np.float32)
+    out[: len(per_db)] = per_db
+    if config.context and config.context_means:
+        first = config.n_features + len(CONTEXT_CHANNELS) * config.context
+        out[first : first + len(per_db)] = per_db
+    return torch.from_numpy(out)
+
+
+def level_shift(n: int, db: float, levels: torch.Tensor, rng: np.random.Generator) -> torch.Tensor:
+    """(n, 1, F + C): the change of ``n`` chunks' inputs heard each at a level drawn uniformly
+    within +-``db`` decibels (``levels``: ``level_vector``)."""
+    shift = torch.from_numpy(rng.uniform(-db, db, size=n).astype(np.float32))
+    return shift[:, None, None] * levels[None, None, :]
+
+
 def stretched_contexts(
     data: list[Prepared], rates: Sequence[float], norm: Normalisation, config: ModelConfig
 ) -> list[tuple[np.ndarray, str]]:
@@ -663,9 +696,11 @@ def train_model(
             print(f"style critic: {fitted:.3f} of the training songs' windows named right")
     val_len = min(cfg.final_schedule()[0] * 4, max((len(d.poses) for d in va), default=0))
     val_chunks = fixed_chunks(va, val_len) if val_len >= 2 else None
-    for key in ("genre_stretch", "genre_prior"):
+    for key in ("genre_stretch", "genre_prior", "genre_level_free"):
         if getattr(cfg, key) and not model_config.genre_input:
             raise ConfigError(f"train.{key} needs model.genre_input (a music genre estimator)")
+    if cfg.genre_level_free and not model_config.context_means:
+        raise ConfigError("train.genre_level_free needs model.context_means (the level's means)")
     if model_config.piece_song:  # the song prior knows every training song
         model_config = dataclasses.replace(model_config, piece_songs=len(tr))
     model = DanceModel(model_config)
@@ -678,6 +713,7 @@ def train_model(
             genre_of + [names.index(g) for _, g in more],
             len(names),
             prior=genre_prior_bias(genre_of, len(names), cfg.genre_prior),  # 0: adds -0.0, exactly
+            exclude=level_context_columns(model_config) if cfg.genre_level_free else (),
         )
         with torch.no_grad():
             for buf, value in zip(("genre_w", "genre_b", "genre_mean", "genre_std"), est):
@@ -726,6 +762,7 @@ def train_model(
                 refs = genre_pace_references(poses, masks, genre_of, len(names), pw)
                 model.pace_genre_ref.copy_(torch.from_numpy(refs))
     model.train()
+    levels = level_vector(norm, model_config) if cfg.level_db else None
     bone_loss = BoneLoss(skeleton, norm)
     rhythm_loss = RhythmLoss(skeleton, norm, cfg.rhythm_lag)
     rig = rig_for_training(skeleton, train)
@@ -761,6 +798,8 @@ def train_model(
                 f, p, m, *g = sample_chunks(
                     tr, cfg.batch_size, cfg.burn_in + chunk, rng, cfg.genre_balance, genre_ids
                 )
+                if cfg.level_db:  # each chunk's music at its own level
+                    f = f + level_shift(len(f), cfg.level_db, levels, rng)
                 start_state = None
             if cfg.burn_in and auto:  # the chunk starts from the network's own long rollout
                 start_state = model.run_free(f[:, : cfg.burn_in], cfg.noise)
