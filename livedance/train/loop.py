@@ -599,15 +599,16 @@ def level_context_columns(config: ModelConfig) -> list[int]:
 def level_vector(norm: Normalisation, config: ModelConfig) -> torch.Tensor:
     """(F + C,) float32: how a training frame's normalised features and music context rise when
     the music is one decibel louder (``train.augment.level_offsets``; in the context the
-    features' means, while their spreads stay). The autocorrelations are left as they are: they
-    take the window's squared mean from its products a lag apart, so a level moves them a little
-    (by 0.12 on average over DANCE_R_6 at 12 dB after its first 10 s, more in the first 10 s)."""
+    features' means, ``level_context_columns``, while their spreads stay). The autocorrelations
+    are left as they are: they take the window's squared mean from its products a lag apart, so
+    a level moves them a little (models/README.md, "The music at any level")."""
     per_db = level_offsets(FeatureConfig(), norm.feature_std)
     out = np.zeros(config.n_features + config.context_dim, np.float32)
     out[: len(per_db)] = per_db
-    if config.context and config.context_means:
-        first = config.n_features + len(CONTEXT_CHANNELS) * config.context
-        out[first : first + len(per_db)] = per_db
+    cols = level_context_columns(config)
+    if cols:  # the means of the features a level moves, in the same order
+        moved = np.flatnonzero(FeatureConfig().level_change())
+        out[config.n_features + np.asarray(cols, np.int64)] = per_db[moved]
     return torch.from_numpy(out)
 
 
