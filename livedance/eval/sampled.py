@@ -165,6 +165,17 @@ def _estimator_genres(dancer) -> list[str] | None:
     return codes if dancer.config.genre_input and codes else None
 
 
+def _heard_most(dancer, features: np.ndarray, n: int) -> tuple[int, float]:
+    """The output of the model's music genre estimator (``Dancer.music_genre``, ``n`` genres)
+    that it names most over the frames of raw ``features`` after the first ``CONTEXT_WARMUP``
+    (its averages warm up; the last frame of a shorter song), and the share of those frames."""
+    p = dancer.music_genre(features)
+    p = p[CONTEXT_WARMUP:] if len(p) > CONTEXT_WARMUP else p[-1:]
+    counts = np.bincount(p.argmax(1), minlength=n)
+    k = int(counts.argmax())
+    return k, counts[k] / len(p)
+
+
 def music_genre_lines(dancer, seqs: list) -> list[str]:
     """What the model's music genre estimator hears in each song (``Dancer.music_genre``): the
     genre it names most over the frames after the first ``CONTEXT_WARMUP`` (its averages warm
@@ -174,11 +185,8 @@ def music_genre_lines(dancer, seqs: list) -> list[str]:
         return []
     heard = []
     for s in seqs:
-        p = dancer.music_genre(s.features)
-        p = p[CONTEXT_WARMUP:] if len(p) > CONTEXT_WARMUP else p[-1:]
-        counts = np.bincount(p.argmax(1), minlength=len(codes))
-        k = int(counts.argmax())
-        heard.append(f"{s.name} {codes[k]} ({counts[k] / len(p):.0%})")
+        k, share = _heard_most(dancer, s.features, len(codes))
+        heard.append(f"{s.name} {codes[k]} ({share:.0%})")
     return [
         "- what the model's music genre estimator hears (trained on the train split's songs; "
         "it feeds the network and the genre prior): the genre it names most over each song's "
@@ -192,7 +200,7 @@ LEVELS_DB = (-12.0, -6.0, 6.0)  # the levels the songs are also heard at (a room
 def music_level_lines(dancer, seqs: list, clf, generate) -> list[str]:
     """How much of the genre is left when every song of ``seqs`` is heard ``LEVELS_DB`` decibels
     louder or quieter (``FeatureConfig.level_change``; a microphone hears the room's level): the
-    songs whose genre the music genre estimator names most (as ``music_genre_lines``), and the
+    songs whose genre the music genre estimator names most (``_heard_most``), and the
     generated dances (``generate``, seed 0) that the motion classifier ``clf`` names right;
     none for a model without an estimator."""
     codes = _estimator_genres(dancer)
@@ -204,9 +212,7 @@ def music_level_lines(dancer, seqs: list, clf, generate) -> list[str]:
         heard = danced = 0
         for s in seqs:
             f = s.features + np.float32(db) * change
-            p = dancer.music_genre(f)
-            p = p[CONTEXT_WARMUP:] if len(p) > CONTEXT_WARMUP else p[-1:]
-            heard += codes[int(np.bincount(p.argmax(1), minlength=len(codes)).argmax())] == s.genre
+            heard += codes[_heard_most(dancer, f, len(codes))[0]] == s.genre
             danced += clf.classify(generate(f)) == s.genre
         parts.append(
             f"{db:+.0f} dB: the estimator names {heard} and the dances are {danced} of "
