@@ -64,18 +64,25 @@ FORMS = [  # (name, tempo factors, stretch the waltzes too, genre_prior, context
 WATCH = ("DANCE_C_6", "DANCE_R_6", "DANCE_W_14", "DANCE_W_30")
 
 
-def main() -> None:
+def normalised_songs() -> tuple:
+    """The test split, its normalisation (of the train songs, as ``livedance train``'s) and
+    every song by name: (part, genre, normalised features (T, F))."""
     split, _ = load_split(str(DATA), "test")
     norm = compute_norm(split.train, split.train[0].skeleton)
-    names = FeatureConfig().names
-    channels = context_indices(names)
-    genres = sorted({s.genre for s in split.train})
-    shares = [genres.index(s.genre) for s in split.train]  # the lean's shares, for every fit
     songs = {}
     for part in ("train", "val", "test"):
         for s in getattr(split, part):
             f = ((s.features - norm.feature_mean) / norm.feature_std).astype(np.float32)
             songs[s.name] = (part, s.genre, f)
+    return split, norm, songs
+
+
+def main() -> None:
+    split, norm, songs = normalised_songs()
+    names = FeatureConfig().names
+    channels = context_indices(names)
+    genres = sorted({s.genre for s in split.train})
+    shares = [genres.index(s.genre) for s in split.train]  # the lean's shares, for every fit
 
     contexts: dict[tuple, dict] = {}  # each context form's plain songs
 

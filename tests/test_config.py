@@ -67,6 +67,10 @@ def test_empty_file_gives_defaults(tmp_path: Path) -> None:
         ("[train]\nlevel_db = nan\n", "level_db must be a finite number, not nan"),
         ("[train]\nlevel_db = 6.0\ncarry_chunks = 2\n", "level_db and train.carry_chunks"),
         ('[train]\ngenre_level_free = "yes"\n', "genre_level_free must be of type bool"),
+        ("[train]\ngenre_fit_from = 0\n", "genre_fit_from must be 1..2500 frames, not 0"),
+        ("[train]\ngenre_fit_from = 4.5\n", "genre_fit_from must be of type int"),
+        ("[train]\ngenre_fresh_starts = -1.0\n", "genre_fresh_starts must be 0 \\(off\\) or more"),
+        ("[train]\ngenre_fresh_starts = 0.5\n", "genre_fresh_starts must be at least 1 s apart"),
     ],
 )
 def test_bad_configs_name_the_problem(tmp_path: Path, text: str, message: str) -> None:

@@ -432,6 +432,47 @@ def test_when_the_music_genre_estimator_follows_each_chain(songs) -> None:
     assert music_switch_lines(load_dancer(DETERMINISTIC_MODEL), [test]) == []
 
 
+@pytest.mark.skipif(not DATA.is_dir(), reason="shared dataset not present")
+def test_the_first_seconds_of_a_stream_danced_and_heard() -> None:
+    import dataclasses
+    import re
+
+    from livedance.eval import genre as G
+    from livedance.eval.sampled import FIRST_SECONDS, FRESH_EVERY_S, first_seconds_lines
+    from livedance.model import DETERMINISTIC_MODEL, SAMPLING_MODEL
+    from livedance.model.dancer import load_dancer
+    from livedance.train.augment import fresh_starts
+
+    audio = DATA / "DANCE_C_2" / "audio.mp3"  # 32 s songs: one stream started fresh, at 20 s
+    songs = [dataclasses.replace(synthetic(f"s_{i}", 800, 20 + i), genre=g, audio_path=audio,
+                                 audio_start=1.0 + 5 * i) for i, g in enumerate("CWR")]  # fmt: skip
+    clf = G.fit([s.poses for s in songs], [s.genre for s in songs], DWM23, FPS)
+    dancer = load_dancer(SAMPLING_MODEL)
+
+    def generate(f: np.ndarray) -> np.ndarray:
+        return dancer.generate(f, seed=0)[0]
+
+    danced, heard = first_seconds_lines(dancer, songs, clf, generate)
+    found = re.findall(r"the first (\d+) s of (\d) \(the real dances: (\d)\)", danced)
+    assert [int(sec) for sec, _, _ in found] == list(FIRST_SECONDS) and "of 3 songs" in danced
+    for sec, n, real in found:
+        cut = int(sec) * 25
+        assert int(n) == sum(clf.classify(generate(s.features)[:cut]) == s.genre for s in songs)
+        assert int(real) == sum(clf.classify(s.poses[:cut]) == s.genre for s in songs)
+    codes = dancer.checkpoint.training["genres"]
+    shares = []
+    for s in songs:
+        (raw,) = fresh_starts(audio, s.audio_start, s.duration, FRESH_EVERY_S,
+                              dancer.feature_config)  # fmt: skip
+        shares.append(
+            np.mean([codes[k] == s.genre for k in dancer.music_genre(raw).argmax(1)[25:]])
+        )
+    assert "on 3 streams started fresh every 20 s" in heard
+    assert f"{np.mean(shares):.0%} of their frames from 1 s to 10 s" in heard
+    plain = first_seconds_lines(load_dancer(DETERMINISTIC_MODEL), songs, clf, generate)
+    assert len(plain) == 1  # no estimator to hear them
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not DATA.is_dir(), reason="shared dataset not present")
 def test_sampling_section_dances_each_song_once_per_seed_and_temperature(

@@ -128,6 +128,28 @@ def test_a_window_context_is_the_last_frames_summaries_and_the_kernel_s_too() ->
         ContextState(ch, 8, 28, 16)
 
 
+def test_the_config_knows_where_each_part_of_the_context_lies() -> None:
+    ch = context_indices(FeatureConfig().names)
+    x = _feats(60, 4)
+    for means, window, stds in ((False, 0, False), (True, 0, False), (True, 30, False),
+                                (True, 30, True)):  # fmt: skip
+        cfg = ModelConfig(n_features=28, pose_dim=73, context=8, context_means=means,
+                          context_window=window, context_stds=stds)  # fmt: skip
+        parts = cfg.context_parts
+        c = music_context(x, ch, *cfg.context_form)
+        assert c.shape[1] == cfg.context_dim == parts["stds"].stop
+        assert parts["autocorrelations"] == slice(0, 16)  # 2 channels x 8 lags
+        assert parts["means"] == slice(16, 16 + 28 if means else 16)
+        assert parts["stds"] == slice(parts["means"].stop, parts["means"].stop + 28 * stds)
+        last = x[-window:] if window else None
+        if window:  # the window's own summaries, where the config says they are
+            np.testing.assert_allclose(c[-1, parts["means"]], last.mean(0), rtol=1e-4, atol=1e-5)
+        if stds:
+            np.testing.assert_allclose(c[-1, parts["stds"]], last.std(0), rtol=1e-4, atol=1e-5)
+    off = ModelConfig(n_features=28, pose_dim=73).context_parts
+    assert off["stds"].stop == 0 and ModelConfig(n_features=28, pose_dim=73).context_dim == 0
+
+
 @pytest.mark.parametrize(
     ("change", "rho", "to_decoder", "window"),
     [

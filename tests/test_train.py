@@ -858,3 +858,81 @@ def test_the_genre_prior_leans_the_trained_estimator_by_the_training_songs_share
     with pytest.raises(ConfigError, match="genre_prior needs model.genre_input"):
         train_model(train, val, ModelConfig(n_features=28, pose_dim=73, **TINY),
                     tiny_train(epochs=1, genre_prior=0.5), DWM23, progress=False)  # fmt: skip
+
+
+def test_the_estimator_is_fit_from_the_frame_genre_fit_from() -> None:
+    from livedance.model.sampling import fit_genre_estimator
+    from livedance.train.loop import compute_norm, prepare
+
+    seqs = dwm_sequences(4)
+    seqs[1].genre = "C"
+    mc = ModelConfig(n_features=28, pose_dim=73, mixtures=2, context=3, genre_input=2,
+                     context_means=True, context_window=20, context_stds=True,
+                     **TINY)  # fmt: skip
+    train, val = seqs[:3], seqs[3:]
+    # the songs are 60 frames: from the default frame 250 each gives its last frame alone, from
+    # frame 5 its frames 5, 15, ... 55
+    plain = train_model(train, val, mc, tiny_train(epochs=1), DWM23, progress=False)
+    early = train_model(train, val, mc, tiny_train(epochs=1, genre_fit_from=5), DWM23,
+                        progress=False)  # fmt: skip
+    assert not torch.equal(early.model.genre_w, plain.model.genre_w)
+    data = prepare(train, compute_norm(train, DWM23), DWM23, *mc.context_form)
+    F, C = mc.n_features, mc.context_dim
+    ctx = [d.features[:, F : F + C].numpy() for d in data]
+    labels = [0 if d.genre == "C" else 1 for d in data]  # C, W sorted
+    for res, skip in ((plain, 250), (early, 5)):
+        w, b, mean, std = fit_genre_estimator(ctx, labels, 2, skip=skip)
+        np.testing.assert_allclose(res.model.genre_w.numpy(), w, atol=1e-6)
+        np.testing.assert_allclose(res.model.genre_mean.numpy(), mean, atol=1e-6)
+    assert TrainConfig().genre_fit_from == 250  # as the estimators before stop 31 were fit
+    with pytest.raises(ConfigError, match="genre_fit_from needs model.genre_input"):
+        train_model(train, val, ModelConfig(n_features=28, pose_dim=73, **TINY),
+                    tiny_train(epochs=1, genre_fit_from=100), DWM23, progress=False)  # fmt: skip
+
+
+def test_fresh_starts_are_the_song_heard_by_an_extractor_started_there(song) -> None:
+    from livedance.features import FeatureConfig, extract_file
+    from livedance.train.augment import FRESH_S, fresh_starts
+
+    cfg = FeatureConfig()
+    names = cfg.names
+    streams = fresh_starts(song, 1.0, 32.0, 10.0, cfg)  # from 10 s and 20 s into the song
+    assert [len(s) for s in streams] == [int(FRESH_S * cfg.fps)] * 2
+    assert fresh_starts(song, 1.0, 19.0, 10.0, cfg) == []  # no 10 s left after 10 s
+    whole = extract_file(song, cfg, start=1.0, duration=32.0)  # one stream from the start
+    for k, s in zip((250, 500), streams):
+        same = whole[k : k + len(s)]
+        timbre = [names.index(n) for n in ("mfcc_1", "mfcc_5", "log_rms")]
+        # the same music: its timbre and loudness, once the first window has filled ...
+        np.testing.assert_allclose(s[5:, timbre], same[5:, timbre], atol=1e-4)
+        # ... but the beat tracker and the tempo start again, as a live session's do
+        tracker = [names.index(n) for n in ("bpm", "beat_phase_sin")]
+        assert np.abs(s[:, tracker] - same[:, tracker]).max() > 0.5
+
+
+def test_the_estimator_is_also_fit_on_fresh_starts_and_their_copies(song) -> None:
+    from livedance.train.loop import compute_norm, fresh_contexts
+
+    seqs = dwm_sequences(3, frames=400)  # 16 s each: a fresh stream from 5 s in
+    for s, genre in zip(seqs, "WCW"):
+        s.genre, s.audio_path, s.audio_start = genre, song, 1.0
+    mc = ModelConfig(n_features=28, pose_dim=73, mixtures=2, context=3, genre_input=2,
+                     context_means=True, context_window=40, context_stds=True,
+                     **TINY)  # fmt: skip
+    norm = compute_norm(seqs, DWM23)
+    out = fresh_contexts(seqs, 5.0, (0.8,), norm, mc)
+    # a stream a song, and the rarer genre's (the cha-cha's) copy at 0.8 too
+    assert [g for _, g in out] == ["W", "C", "C", "W"]
+    assert [len(c) for c, _ in out] == [250, 250, 312, 250]  # 10 s; played slower, longer
+    assert all(c.shape[1] == mc.context_dim for c, _ in out)
+    assert fresh_contexts(seqs, 0.0, (0.8,), norm, mc) == []
+    train, val = seqs[:2], seqs[2:]
+    plain = train_model(train, val, mc, tiny_train(epochs=1, genre_fit_from=5), DWM23,
+                        progress=False)  # fmt: skip
+    fresh = train_model(train, val, mc,
+                        tiny_train(epochs=1, genre_fit_from=5, genre_fresh_starts=5.0), DWM23,
+                        progress=False)  # fmt: skip
+    assert not torch.equal(fresh.model.genre_w, plain.model.genre_w)
+    with pytest.raises(ConfigError, match="genre_fresh_starts needs model.genre_input"):
+        train_model(train, val, ModelConfig(n_features=28, pose_dim=73, **TINY),
+                    tiny_train(epochs=1, genre_fresh_starts=20.0), DWM23, progress=False)  # fmt: skip

@@ -38,6 +38,7 @@ from livedance.eval.genre import genre_lines, genre_report
 from livedance.eval.plots import plot_beats_by_song, plot_skeletons_by_song
 from livedance.eval.report import FIELD_COLUMNS, GROUND_TRUTH, MODEL, WRONG_SONG, markdown_table
 from livedance.model.sampling import CONTEXT_WARMUP
+from livedance.train.augment import fresh_starts
 
 START = "<!-- sampling-section: start (livedance eval --sampling-section) -->"
 END = "<!-- sampling-section: end -->"
@@ -224,6 +225,49 @@ def music_level_lines(dancer, seqs: list, clf, generate) -> list[str]:
     ]
 
 
+FIRST_SECONDS = (10, 20)  # the first seconds of a song's dance that the motion classifier names
+FRESH_EVERY_S = 20.0  # the streams started fresh within each song, this many seconds apart
+
+
+def first_seconds_lines(dancer, seqs: list, clf, generate) -> list[str]:
+    """How a stream's first seconds are danced and heard: the songs of ``seqs`` whose dance's
+    (``generate``, seed 0, from a fresh stream) first ``FIRST_SECONDS`` the motion classifier
+    ``clf`` names right, against their real dances'; with a music genre estimator, the share of
+    the first 1-10 s of streams started fresh every ``FRESH_EVERY_S`` seconds within each song
+    (``augment.fresh_starts``: the live extractor started there, as a live session starts) that
+    it names right."""
+    fps = dancer.fps
+    cells = []
+    for sec in FIRST_SECONDS:
+        n = int(round(sec * fps))
+        danced = sum(clf.classify(generate(s.features)[:n]) == s.genre for s in seqs)
+        real = sum(clf.classify(s.poses[:n]) == s.genre for s in seqs)
+        cells.append(f"the first {sec} s of {danced} (the real dances: {real})")
+    lines = [
+        "- the first seconds of each song's dance from a fresh stream (seed 0), named in its "
+        "genre by the motion classifier: " + ", ".join(cells) + f" of {len(seqs)} songs"
+    ]
+    codes = _estimator_genres(dancer)
+    if not codes:
+        return lines
+    right, streams = [], 0
+    for s in seqs:
+        fresh = fresh_starts(s.audio_path, s.audio_start, s.duration, FRESH_EVERY_S,
+                             dancer.feature_config)  # fmt: skip
+        for raw in fresh:
+            labels = dancer.music_genre(raw).argmax(1)[int(fps) :]  # from 1 s in
+            right.append(float(np.mean([codes[k] == s.genre for k in labels])))
+        streams += len(fresh)
+    if streams:
+        lines.append(
+            f"- the music genre estimator on {streams} streams started fresh every "
+            f"{FRESH_EVERY_S:.0f} s within the songs (through the live extractor, as a live "
+            f"session starts there): {np.mean(right):.0%} of their frames from 1 s to 10 s "
+            "named right"
+        )
+    return lines
+
+
 def music_switch_lines(dancer, groups: list[list]) -> list[str]:
     """When the model's music genre estimator names the second song's genre in each chain of
     two songs of every group (``genre.switch_pairs``, the chains the switch delays are of): the
@@ -403,6 +447,7 @@ def sampling_section(
     lines += ["| " + " | ".join(r) + " |" for r in rows_t]
     lines += ["", "### Genre", ""] + genre_lines(g) + music_genre_lines(dancer, held)
     lines += music_level_lines(dancer, held, clf, generate)
+    lines += first_seconds_lines(dancer, held, clf, generate)
     lines += music_switch_lines(dancer, [list(test), val])
     if base_g is not None:
         lines += [

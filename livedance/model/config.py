@@ -199,14 +199,26 @@ class ModelConfig:
         return (self.context, self.context_means, self.context_window, self.context_stds)
 
     @property
+    def context_parts(self) -> dict[str, slice]:
+        """Where each part of the music context lies among its columns (the layout of
+        ``sampling.ContextState.update``): the autocorrelations of ``sampling.CONTEXT_CHANNELS``
+        at every lag, channel by channel; with ``context_means`` every feature's mean; with a
+        ``context_window`` and ``context_stds`` too, every feature's spread. A part that is off
+        is an empty slice at the end."""
+        lags = len(CONTEXT_CHANNELS) * self.context if self.context else 0
+        means = lags + (self.n_features if self.context and self.context_means else 0)
+        spread = self.context_window and self.context_stds and means > lags
+        stds = means + (self.n_features if spread else 0)
+        return {
+            "autocorrelations": slice(0, lags),
+            "means": slice(lags, means),
+            "stds": slice(means, stds),
+        }
+
+    @property
     def context_dim(self) -> int:
-        """Extra input channels of the music context (``sampling.CONTEXT_CHANNELS`` x lags, then
-        the averages of the features)."""
-        if not self.context:
-            return 0
-        means = self.n_features if self.context_means else 0
-        stds = means if self.context_window and self.context_stds else 0
-        return len(CONTEXT_CHANNELS) * self.context + means + stds
+        """Extra input channels of the music context: its parts' (``context_parts``)."""
+        return self.context_parts["stds"].stop
 
     @property
     def head_dim(self) -> int:

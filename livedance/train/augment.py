@@ -19,6 +19,12 @@ softly, sounded like a waltz to the estimator). ``level_offsets`` is how the nor
 move one decibel louder (``FeatureConfig.level_change``: ``log_rms`` and ``mfcc_0`` alone);
 ``TrainConfig.level_db`` trains the network on chunks heard at random levels, and
 ``TrainConfig.genre_level_free`` fits the music genre estimator without the level.
+
+A live stream starts wherever the song is when the microphone opens, and its feature extractor
+starts there too (its beat tracker and tempo have not yet heard a beat), while every training
+song's features were extracted from the song's start. ``fresh_starts`` gives the features of
+streams started fresh through the live extractor at points within a song, for
+``TrainConfig.genre_fresh_starts``: the estimator is also fit on their first seconds.
 """
 
 from __future__ import annotations
@@ -27,7 +33,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from livedance.features import FeatureConfig
+from livedance.features import FeatureConfig, extract_file
 
 IMPULSES = ("onset", "beat")  # features that mark single frames: each moved to its new frame
 TEMPO = "bpm"  # the feature that is a tempo: scaled with the music
@@ -74,3 +80,18 @@ def level_offsets(config: FeatureConfig, std: np.ndarray) -> np.ndarray:
 
 
 __all__ = ["IMPULSES", "TEMPO", "level_offsets", "stretch_features"]
+
+
+FRESH_S = 10.0  # seconds of a fresh stream: then the context's 10-s window is the song's own
+
+
+def fresh_starts(
+    audio_path, audio_start: float, duration: float, every_s: float, config: FeatureConfig
+) -> list[np.ndarray]:
+    """Raw features (``FRESH_S`` seconds each, at the live hop) of streams that start fresh, as
+    a live session does, every ``every_s`` seconds into a song of ``duration`` seconds whose
+    frame 0 is ``audio_start`` seconds into ``audio_path``; none where the song is too short."""
+    return [
+        extract_file(audio_path, config, start=audio_start + float(o), duration=FRESH_S)
+        for o in np.arange(every_s, duration - FRESH_S, every_s)
+    ]

@@ -30,6 +30,7 @@ except ModuleNotFoundError:  # Python 3.10: the same parser as the tomli package
 
 from livedance.errors import ConfigError
 from livedance.model.network import ModelConfig
+from livedance.model.sampling import CONTEXT_WARMUP
 
 DATA_DERIVED = ("n_features", "pose_dim")
 # the weights of the terms on the generated poses (a piece head, which learns by cross-entropy
@@ -94,6 +95,15 @@ class TrainConfig:
     # weights on the context's means of log_rms and mfcc_0 are 0), so that the level a song is
     # recorded or heard at does not name its genre (``train.augment``)
     genre_level_free: bool = False
+    # with model.genre_input: the music genre estimator is fit on each song's frames from this
+    # one on (the context's averages warm up over the frames before it; 250: from 10 s in, as
+    # the estimators before stop 31 were), so that it also hears a stream's first seconds
+    genre_fit_from: int = CONTEXT_WARMUP
+    # with model.genre_input: the music genre estimator is also fit on streams started fresh
+    # every this many seconds into each training song (a live session's first seconds: the
+    # features through the live extractor started there, ``train.augment.fresh_starts``, with
+    # the copies of genre_stretch for the rarer genres); 0: off
+    genre_fresh_starts: float = 0.0
     # each training chunk's music is heard up to this many dB louder or quieter (uniform, a
     # level per chunk: ``train.augment.level_offsets``), so that the network dances the same to
     # a song at any level; 0: as recorded
@@ -161,6 +171,20 @@ class TrainConfig:
         self.genre_stretch = stretch
         if not (math.isfinite(self.genre_prior) and 0.0 <= self.genre_prior <= 1.0):
             raise ConfigError(f"train.genre_prior must be in 0..1, not {self.genre_prior}")
+        if not 1 <= self.genre_fit_from <= 10 * CONTEXT_WARMUP:
+            raise ConfigError(
+                f"train.genre_fit_from must be 1..{10 * CONTEXT_WARMUP} frames, "
+                f"not {self.genre_fit_from}"
+            )
+        if not (math.isfinite(self.genre_fresh_starts) and self.genre_fresh_starts >= 0.0):
+            raise ConfigError(
+                f"train.genre_fresh_starts must be 0 (off) or more seconds, "
+                f"not {self.genre_fresh_starts}"
+            )
+        if 0.0 < self.genre_fresh_starts < 1.0:
+            raise ConfigError(
+                f"train.genre_fresh_starts must be at least 1 s apart, not {self.genre_fresh_starts}"
+            )
         if not (math.isfinite(self.level_db) and 0.0 <= self.level_db <= 60.0):
             raise ConfigError(f"train.level_db must be in 0..60 dB, not {self.level_db}")
         if self.level_db and self.carry_chunks:

@@ -69,7 +69,6 @@ from livedance.model.pieces import (
 from livedance.model.poses import encode_poses, pose_channel_names
 from livedance.model.rig import Rig, rig_for_training
 from livedance.model.sampling import (
-    CONTEXT_CHANNELS,
     context_indices,
     fit_genre_estimator,
     genre_prior_bias,
@@ -77,7 +76,7 @@ from livedance.model.sampling import (
     song_contexts,
 )
 from livedance.skeleton import Skeleton
-from livedance.train.augment import level_offsets, stretch_features
+from livedance.train.augment import fresh_starts, level_offsets, stretch_features
 from livedance.train.config import POSE_TERM_WEIGHTS, RunConfig, TrainConfig
 from livedance.train.style import StyleCritic, autocorrelation, joint_speeds
 
@@ -590,10 +589,10 @@ def level_context_columns(config: ModelConfig) -> list[int]:
     """The columns of the music context (``sampling.ContextState``: the autocorrelations, then
     with ``context_means`` every feature's mean) that carry the music's level: the means of the
     features a level moves (``FeatureConfig.level_change``); none without the means."""
-    if not (config.context and config.context_means):
+    means = config.context_parts["means"]
+    if means.start == means.stop:
         return []
-    first = len(CONTEXT_CHANNELS) * config.context  # the means follow the autocorrelations
-    return [first + int(k) for k in np.flatnonzero(FeatureConfig().level_change())]
+    return [means.start + int(k) for k in np.flatnonzero(FeatureConfig().level_change())]
 
 
 def level_vector(norm: Normalisation, config: ModelConfig) -> torch.Tensor:
@@ -619,6 +618,33 @@ def level_shift(n: int, db: float, levels: torch.Tensor, rng: np.random.Generato
     return shift[:, None, None] * levels[None, None, :]
 
 
+def _commonest_genre(data: Sequence) -> str:
+    """The genre of the most frames among songs ``data`` (``Prepared`` or ``Sequence``)."""
+    frames: dict[str, int] = {}
+    for d in data:
+        frames[d.genre] = frames.get(d.genre, 0) + len(d.features)
+    return max(sorted(frames), key=lambda g: frames[g])
+
+
+def _contexts_and_copies(
+    f: np.ndarray,
+    genre: str,
+    rates: Sequence[float],
+    norm: Normalisation,
+    config: ModelConfig,
+    *,
+    plain: bool = True,
+) -> list[tuple[np.ndarray, str]]:
+    """The music context (T, C) of normalised features ``f`` (T, F) (unless not ``plain``) and
+    of their copies played ``rates`` times as fast (``augment.stretch_features``), each with
+    ``genre``."""
+    names = FeatureConfig().names
+    channels = context_indices(names)
+    streams = [f] if plain else []
+    streams += [stretch_features(f, r, names, norm.feature_mean, norm.feature_std) for r in rates]
+    return [(music_context(x, channels, *config.context_form), genre) for x in streams]
+
+
 def stretched_contexts(
     data: list[Prepared], rates: Sequence[float], norm: Normalisation, config: ModelConfig
 ) -> list[tuple[np.ndarray, str]]:
@@ -627,21 +653,35 @@ def stretched_contexts(
     music genre estimator's fit (``TrainConfig.genre_stretch``)."""
     if not rates:
         return []
-    frames: dict[str, int] = {}
-    for d in data:
-        frames[d.genre] = frames.get(d.genre, 0) + len(d.features)
-    commonest = max(sorted(frames), key=lambda g: frames[g])
-    names = FeatureConfig().names
-    channels = context_indices(names)
+    commonest = _commonest_genre(data)
     F = config.n_features
+    return [
+        c
+        for d in data
+        if d.genre != commonest
+        for c in _contexts_and_copies(
+            d.features[:, :F].numpy(), d.genre, rates, norm, config, plain=False
+        )
+    ]
+
+
+def fresh_contexts(
+    seqs: list, every_s: float, rates: Sequence[float], norm: Normalisation, config: ModelConfig
+) -> list[tuple[np.ndarray, str]]:
+    """The music context (T, C) and genre of streams started fresh every ``every_s`` seconds
+    into each song of Sequences ``seqs`` (``augment.fresh_starts``: a live session's first
+    seconds, its extractor started there too), and, for the songs of every genre but the
+    commonest, of their copies played ``rates`` times as fast, for the music genre estimator's
+    fit (``TrainConfig.genre_fresh_starts``)."""
+    if not every_s:
+        return []
+    commonest = _commonest_genre(seqs)
     out = []
-    for d in data:
-        if d.genre == commonest:
-            continue
-        f = d.features[:, :F].numpy()
-        for rate in rates:
-            x = stretch_features(f, rate, names, norm.feature_mean, norm.feature_std)
-            out.append((music_context(x, channels, *config.context_form), d.genre))
+    for s in seqs:
+        copies = rates if s.genre != commonest else ()
+        for raw in fresh_starts(s.audio_path, s.audio_start, s.duration, every_s, FeatureConfig()):
+            f = ((raw - norm.feature_mean) / norm.feature_std).astype(np.float32)
+            out += _contexts_and_copies(f, s.genre, copies, norm, config)
     return out
 
 
@@ -697,8 +737,11 @@ def train_model(
             print(f"style critic: {fitted:.3f} of the training songs' windows named right")
     val_len = min(cfg.final_schedule()[0] * 4, max((len(d.poses) for d in va), default=0))
     val_chunks = fixed_chunks(va, val_len) if val_len >= 2 else None
-    for key in ("genre_stretch", "genre_prior", "genre_level_free"):
-        if getattr(cfg, key) and not model_config.genre_input:
+    unset = TrainConfig()  # the estimator's settings left at their defaults need no estimator
+    estimator = ("genre_stretch", "genre_prior", "genre_level_free", "genre_fit_from",
+                 "genre_fresh_starts")  # fmt: skip
+    for key in estimator:
+        if getattr(cfg, key) != getattr(unset, key) and not model_config.genre_input:
             raise ConfigError(f"train.{key} needs model.genre_input (a music genre estimator)")
     if cfg.genre_level_free and not model_config.context_means:
         raise ConfigError("train.genre_level_free needs model.context_means (the level's means)")
@@ -709,11 +752,13 @@ def train_model(
         F, C = model_config.n_features, model_config.context_dim
         contexts = [d.features[:, F : F + C].numpy() for d in tr]
         more = stretched_contexts(tr, cfg.genre_stretch, norm, model_config)
+        more += fresh_contexts(train, cfg.genre_fresh_starts, cfg.genre_stretch, norm, model_config)
         est = fit_genre_estimator(
             contexts + [c for c, _ in more],
             genre_of + [names.index(g) for _, g in more],
             len(names),
             prior=genre_prior_bias(genre_of, len(names), cfg.genre_prior),  # 0: adds -0.0, exactly
+            skip=cfg.genre_fit_from,
             exclude=level_context_columns(model_config) if cfg.genre_level_free else (),
         )
         with torch.no_grad():
