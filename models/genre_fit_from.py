@@ -50,8 +50,11 @@ from livedance.model.sampling import (  # noqa: E402
     genre_probabilities,
     music_context,
 )
-from livedance.train.augment import fresh_starts, stretch_features  # noqa: E402
-from livedance.train.loop import level_context_columns  # noqa: E402
+from livedance.train.loop import (  # noqa: E402
+    contexts_and_copies,
+    fresh_contexts,
+    level_context_columns,
+)
 
 FORMS = [  # (fit from frame, fresh streams every this many seconds within each song, 0: none)
     (250, 0.0),  # the estimators before stop 31
@@ -79,27 +82,21 @@ def main() -> None:
     def context(f: np.ndarray) -> np.ndarray:
         return music_context(f, channels, *DEFAULT.context_form)
 
-    def with_copies(f: np.ndarray, genre: str) -> list[np.ndarray]:
+    def with_copies(f: np.ndarray, genre: str) -> list[np.ndarray]:  # as ``livedance train``
         rates = RARER if genre != "W" else ()
-        return [
-            context(x)
-            for x in [f]
-            + [stretch_features(f, r, names, norm.feature_mean, norm.feature_std) for r in rates]
-        ]
+        return [c for c, _ in contexts_and_copies(f, genre, rates, norm, DEFAULT)]
 
-    def fresh(s, every: float) -> list[np.ndarray]:  # normalised features of fresh streams
-        raw = fresh_starts(s.audio_path, s.audio_start, s.duration, every, FeatureConfig())
-        return [((f - norm.feature_mean) / norm.feature_std).astype(np.float32) for f in raw]
+    def fresh(s, every: float, rates=RARER) -> list[np.ndarray]:  # with the rarer genres' copies
+        return [c for c, _ in fresh_contexts([s], every, rates, norm, DEFAULT, commonest="W")]
 
     seqs = {s.name: s for part in (split.train, split.val, split.test) for s in part}
     plain = {k: context(v[2]) for k, v in songs.items()}
     copies = {k: with_copies(v[2], v[1])[1:] if v[0] != "test" else [] for k, v in songs.items()}
     started = {  # each pool song's fresh streams every 20 s, with their copies
-        k: [c for f in fresh(seqs[k], 20.0) for c in with_copies(f, v[1])]
-        for k, v in songs.items() if v[0] != "test"
-    }  # fmt: skip
+        k: fresh(seqs[k], 20.0) for k, v in songs.items() if v[0] != "test"
+    }
     held = [s for part in (split.test, split.val) for s in part]
-    live = {s.name: [context(f) for f in fresh(s, 10.0)] for s in held}  # to judge, every 10 s
+    live = {s.name: fresh(s, 10.0, ()) for s in held}  # to judge, every 10 s, no copies
     chains = []  # (context of the stream, frames of the first song, the second song's genre)
     for part in (split.test, split.val):
         for i, j in G.switch_pairs(part):

@@ -250,17 +250,15 @@ def first_seconds_lines(dancer, seqs: list, clf, generate) -> list[str]:
     codes = _estimator_genres(dancer)
     if not codes:
         return lines
-    right, streams = [], 0
+    right = []  # per stream started fresh, the share of its frames named right
     for s in seqs:
-        fresh = fresh_starts(s.audio_path, s.audio_start, s.duration, FRESH_EVERY_S,
-                             dancer.feature_config)  # fmt: skip
-        for raw in fresh:
+        for raw in fresh_starts(s.audio_path, s.audio_start, s.duration, FRESH_EVERY_S,
+                                dancer.feature_config):  # fmt: skip
             labels = dancer.music_genre(raw).argmax(1)[int(fps) :]  # from 1 s in
             right.append(float(np.mean([codes[k] == s.genre for k in labels])))
-        streams += len(fresh)
-    if streams:
+    if right:
         lines.append(
-            f"- the music genre estimator on {streams} streams started fresh every "
+            f"- the music genre estimator on {len(right)} streams started fresh every "
             f"{FRESH_EVERY_S:.0f} s within the songs (through the live extractor, as a live "
             f"session starts there): {np.mean(right):.0%} of their frames from 1 s to 10 s "
             "named right"

@@ -79,9 +79,6 @@ def level_offsets(config: FeatureConfig, std: np.ndarray) -> np.ndarray:
     return (config.level_change() / np.asarray(std, np.float64)).astype(np.float32)
 
 
-__all__ = ["IMPULSES", "TEMPO", "level_offsets", "stretch_features"]
-
-
 FRESH_S = 10.0  # seconds of a fresh stream: then the context's 10-s window is the song's own
 
 
@@ -95,3 +92,6 @@ def fresh_starts(
         extract_file(audio_path, config, start=audio_start + float(o), duration=FRESH_S)
         for o in np.arange(every_s, duration - FRESH_S, every_s)
     ]
+
+
+__all__ = ["FRESH_S", "IMPULSES", "TEMPO", "fresh_starts", "level_offsets", "stretch_features"]

@@ -626,7 +626,7 @@ def _commonest_genre(data: Sequence) -> str:
     return max(sorted(frames), key=lambda g: frames[g])
 
 
-def _contexts_and_copies(
+def contexts_and_copies(
     f: np.ndarray,
     genre: str,
     rates: Sequence[float],
@@ -659,29 +659,34 @@ def stretched_contexts(
         c
         for d in data
         if d.genre != commonest
-        for c in _contexts_and_copies(
+        for c in contexts_and_copies(
             d.features[:, :F].numpy(), d.genre, rates, norm, config, plain=False
         )
     ]
 
 
 def fresh_contexts(
-    seqs: list, every_s: float, rates: Sequence[float], norm: Normalisation, config: ModelConfig
+    seqs: list,
+    every_s: float,
+    rates: Sequence[float],
+    norm: Normalisation,
+    config: ModelConfig,
+    commonest: str | None = None,
 ) -> list[tuple[np.ndarray, str]]:
     """The music context (T, C) and genre of streams started fresh every ``every_s`` seconds
     into each song of Sequences ``seqs`` (``augment.fresh_starts``: a live session's first
     seconds, its extractor started there too), and, for the songs of every genre but the
-    commonest, of their copies played ``rates`` times as fast, for the music genre estimator's
-    fit (``TrainConfig.genre_fresh_starts``)."""
+    commonest (of ``seqs``' frames unless given), of their copies played ``rates`` times as
+    fast, for the music genre estimator's fit (``TrainConfig.genre_fresh_starts``)."""
     if not every_s:
         return []
-    commonest = _commonest_genre(seqs)
+    commonest = commonest or _commonest_genre(seqs)
     out = []
     for s in seqs:
         copies = rates if s.genre != commonest else ()
         for raw in fresh_starts(s.audio_path, s.audio_start, s.duration, every_s, FeatureConfig()):
             f = ((raw - norm.feature_mean) / norm.feature_std).astype(np.float32)
-            out += _contexts_and_copies(f, s.genre, copies, norm, config)
+            out += contexts_and_copies(f, s.genre, copies, norm, config)
     return out
 
 
