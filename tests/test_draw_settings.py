@@ -1,0 +1,82 @@
+"""models/draw_settings.py: a checkpoint with other draw settings, every tensor unchanged."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from helpers import REPO
+
+from livedance.model import SAMPLING_MODEL
+from livedance.model.checkpoint import _torch_load, load_checkpoint
+
+SCRIPT = REPO / "models" / "draw_settings.py"
+pytestmark = pytest.mark.skipif(not SAMPLING_MODEL.is_file(), reason="shipped model not present")
+
+
+def _run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True,
+                          cwd=REPO, timeout=120)  # fmt: skip
+
+
+def test_a_draw_setting_changes_and_nothing_else(tmp_path) -> None:
+    from livedance.model.dancer import load_dancer
+
+    out = tmp_path / "g10.pt"
+    r = _run(str(SAMPLING_MODEL), str(out), "piece_genre=10", "piece_next=0.5")
+    assert r.returncode == 0, r.stderr
+    base, new = (
+        load_checkpoint(SAMPLING_MODEL, reader="numpy"),
+        load_checkpoint(out, reader="numpy"),
+    )
+    assert (new.config.piece_genre, new.config.piece_next) == (10.0, 0.5)
+    assert base.config.piece_genre != 10.0
+    changed = {k for k, v in new.config.to_dict().items() if base.config.to_dict()[k] != v}
+    assert changed == {"piece_genre", "piece_next"}
+    assert base.weights.keys() == new.weights.keys()
+    for k in base.weights:
+        np.testing.assert_array_equal(base.weights[k], new.weights[k])
+    raw_base, raw_new = _torch_load(SAMPLING_MODEL), _torch_load(out)
+    assert raw_new.keys() == raw_base.keys()
+    for name, t in raw_base["norm"].items():
+        assert torch.equal(raw_new["norm"][name], t), name
+    for key in raw_base.keys() - {"model_args", "state_dict", "norm"}:  # the records, the rig
+        assert raw_new[key] == raw_base[key], key
+    # and it is danced with them: the same music and seed, another draw
+    feats = np.random.default_rng(0).normal(size=(300, base.feature_config.dim)).astype(np.float32)
+    a = load_dancer(str(SAMPLING_MODEL)).generate(feats, seed=0)[0]
+    b = load_dancer(str(out)).generate(feats, seed=0)[0]
+    assert a.shape == b.shape and not np.array_equal(a, b)
+
+
+@pytest.mark.parametrize(
+    ("item", "message"),
+    [
+        ("piece_song=1", "piece_song is 0 in"),  # a prior whose tables training did not build
+        ("piece_genre=0", "not turned on or off"),
+        ("hidden=64", "is not KEY=VALUE with KEY a draw setting"),
+        ("piece_genre", "is not KEY=VALUE"),
+        ("piece_genre=lots", "'lots' is not a number"),
+        ("piece_pace_tau=0.5", "piece_pace_tau=0.5: "),  # ModelConfig's own check
+        ("piece_genre_hold_share=2", "piece_genre_hold_share=2: "),
+    ],
+)
+def test_bad_settings_get_one_error_line_and_no_file(tmp_path, item, message) -> None:
+    out = tmp_path / "out.pt"
+    r = _run(str(SAMPLING_MODEL), str(out), item)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("livedance: error: ") and message in lines[0]
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_bad_paths_are_named(tmp_path) -> None:
+    r = _run(str(tmp_path / "none.pt"), str(tmp_path / "out.pt"), "piece_genre=2")
+    assert r.returncode == 2 and "none.pt" in r.stderr and "Traceback" not in r.stderr
+    r = _run(str(SAMPLING_MODEL), str(tmp_path / "no" / "out.pt"), "piece_genre=2")
+    assert r.returncode == 2 and str(tmp_path / "no") in r.stderr and "Traceback" not in r.stderr
+    r = _run(str(SAMPLING_MODEL), str(tmp_path / "out.pt"))
+    assert r.returncode == 2 and "livedance: error: give BASE, OUT" in r.stderr
