@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import subprocess
 import sys
 
@@ -80,3 +81,27 @@ def test_bad_paths_are_named(tmp_path) -> None:
     assert r.returncode == 2 and str(tmp_path / "no") in r.stderr and "Traceback" not in r.stderr
     r = _run(str(SAMPLING_MODEL), str(tmp_path / "out.pt"))
     assert r.returncode == 2 and "livedance: error: give BASE, OUT" in r.stderr
+
+
+def test_every_draw_setting_is_danced_alike_by_both_steps(tmp_path) -> None:
+    """Each setting the script changes is read by the compiled step and the torch step alike."""
+    from livedance.model.dancer import Dancer
+
+    new = {"piece_genre": 7.0, "piece_next": 0.5, "piece_pace": 12.0, "piece_pace_tau": 30.0,
+           "piece_pace_band": 0.6, "piece_pace_genre": 0.5, "piece_pace_genre_tau": 100.0,
+           "piece_genre_hold": 20.0, "piece_genre_hold_tau": 60.0,
+           "piece_genre_hold_share": 0.6}  # fmt: skip
+    base = load_checkpoint(SAMPLING_MODEL, reader="numpy")
+    spec = importlib.util.spec_from_file_location("draw_settings", SCRIPT)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert set(new) | {"piece_song"} == set(script.DRAW_SETTINGS)  # every one but the song prior
+    on = {k: v for k, v in new.items() if k not in script.SWITCHES or getattr(base.config, k) > 0}
+    assert set(on) == set(new)  # the shipped model has every one of these priors on
+    out = tmp_path / "all.pt"
+    r = _run(str(SAMPLING_MODEL), str(out), *(f"{k}={v}" for k, v in new.items()))
+    assert r.returncode == 0, r.stderr
+    feats = np.random.default_rng(1).normal(size=(160, base.feature_config.dim)).astype(np.float32)
+    fast, _ = Dancer(load_checkpoint(out, reader="numpy")).generate(feats, seed=2)
+    slow, _ = Dancer(load_checkpoint(out), fast=False).generate(feats, seed=2)
+    np.testing.assert_allclose(slow, fast, rtol=1e-4, atol=1e-4)
