@@ -44,6 +44,8 @@ DRAW_SETTINGS = (
     "piece_genre_hold",
     "piece_genre_hold_tau",
     "piece_genre_hold_share",
+    "piece_genre_ramp",
+    "piece_genre_start",
 )
 SWITCHES = ("piece_genre", "piece_next", "piece_song", "piece_pace", "piece_pace_genre",
             "piece_genre_hold")  # fmt: skip

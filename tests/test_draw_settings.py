@@ -26,15 +26,15 @@ def _run(*args: str) -> subprocess.CompletedProcess:
 def test_a_draw_setting_changes_and_nothing_else(tmp_path) -> None:
     from livedance.model.dancer import load_dancer
 
-    out = tmp_path / "g10.pt"
-    r = _run(str(SAMPLING_MODEL), str(out), "piece_genre=10", "piece_next=0.5")
+    out = tmp_path / "g7.pt"
+    r = _run(str(SAMPLING_MODEL), str(out), "piece_genre=7", "piece_next=0.5")
     assert r.returncode == 0, r.stderr
     base, new = (
         load_checkpoint(SAMPLING_MODEL, reader="numpy"),
         load_checkpoint(out, reader="numpy"),
     )
-    assert (new.config.piece_genre, new.config.piece_next) == (10.0, 0.5)
-    assert base.config.piece_genre != 10.0
+    assert (new.config.piece_genre, new.config.piece_next) == (7.0, 0.5)
+    assert (base.config.piece_genre, base.config.piece_next) != (7.0, 0.5)
     changed = {k for k, v in new.config.to_dict().items() if base.config.to_dict()[k] != v}
     assert changed == {"piece_genre", "piece_next"}
     assert base.weights.keys() == new.weights.keys()
@@ -90,7 +90,8 @@ def test_every_draw_setting_is_danced_alike_by_both_steps(tmp_path) -> None:
     new = {"piece_genre": 7.0, "piece_next": 0.5, "piece_pace": 12.0, "piece_pace_tau": 30.0,
            "piece_pace_band": 0.6, "piece_pace_genre": 0.5, "piece_pace_genre_tau": 100.0,
            "piece_genre_hold": 20.0, "piece_genre_hold_tau": 60.0,
-           "piece_genre_hold_share": 0.6}  # fmt: skip
+           "piece_genre_hold_share": 0.6, "piece_genre_ramp": 3.0,
+           "piece_genre_start": 1.5}  # fmt: skip
     base = load_checkpoint(SAMPLING_MODEL, reader="numpy")
     spec = importlib.util.spec_from_file_location("draw_settings", SCRIPT)
     script = importlib.util.module_from_spec(spec)

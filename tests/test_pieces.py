@@ -276,6 +276,8 @@ def genre_piece_model(
     next: float = 0.0,
     pace_genre: float = 0.0,
     hold: float = 0.0,
+    ramp: float = 0.0,
+    start: float = 0.0,
 ) -> DanceModel:
     """A small piece model with the genre prior at ``weight`` (its hold at ``hold``), the song
     prior at ``song`` (``S`` songs), the pace prior at ``pace`` (its genre's reference at
@@ -288,7 +290,8 @@ def genre_piece_model(
                       piece_songs=S if song else 0, piece_pace=pace, piece_pace_tau=5.0,
                       piece_pace_band=0.1, piece_next=next, piece_pace_genre=pace_genre,
                       piece_pace_genre_tau=10.0, piece_genre_hold=hold, piece_genre_hold_tau=5.0,
-                      piece_genre_hold_share=0.8)  # fmt: skip
+                      piece_genre_hold_share=0.8, piece_genre_ramp=ramp,
+                      piece_genre_start=start)  # fmt: skip
     model = DanceModel(cfg).eval()
     rng = np.random.default_rng(2)
     with torch.no_grad():
@@ -327,6 +330,48 @@ def test_the_genre_prior_raises_the_pieces_of_the_genre_the_music_estimator_name
         ModelConfig(pieces=4, piece_genre=1.0)  # no genre estimator to name a genre
     with pytest.raises(ValueError, match="must not be"):
         ModelConfig(pieces=4, genre_input=2, context=2, piece_genre=-1.0)
+
+
+def test_the_genre_prior_grows_as_the_stream_hears_the_song() -> None:
+    """piece_genre_ramp: from piece_genre_start at a fresh stream to piece_genre once the steady
+    genre reading is full, with the ramp's power of its mass; the compiled step alike."""
+    from livedance.features import FeatureConfig
+    from livedance.model.faststep import FastStep
+    from livedance.model.sampling import ContextState, Draws, context_indices
+
+    model = genre_piece_model(4.0, pace=5.0, pace_genre=1.0, ramp=2.0, start=0.5)
+    genre_p = torch.tensor([[0.2, 0.5, 0.3]] * 3)
+    avg = torch.tensor([[0.0, 0.0, 0.0], [0.1, 0.2, 0.2], [0.3, 0.4, 0.3]])  # mass 0, 0.5, 1
+    bias = model._genre_bias(genre_p, avg).numpy()
+    table = model.piece_genre[:, 1].numpy()
+    for row, w in zip(bias, (0.5, 0.5 + 3.5 * 0.25, 4.0)):
+        np.testing.assert_allclose(row, w * table, rtol=1e-6)
+    state = model.init_state(1)
+    assert float(state["genre_avg"].sum()) == 0.0  # a fresh stream starts at piece_genre_start
+    feats = np.random.default_rng(1).normal(size=(120, 28)).astype(np.float32)
+    outs = {}
+    for ramp in (2.0, 0.0):
+        model = genre_piece_model(4.0, pace=5.0, pace_genre=1.0, ramp=ramp, start=0.5)
+        with torch.no_grad():
+            model.head.weight.mul_(5.0)
+        fs = FastStep(model)
+        st = fs.init_state()
+        st.seed(5)
+        out = np.stack([fs.step(f, st) for f in feats])
+        draws, s = Draws(5, P), model.init_state(1)
+        ctx = ContextState(context_indices(FeatureConfig().names), 4, 28)
+        ref = []
+        for f in feats:
+            x = torch.from_numpy(np.concatenate([f, ctx.update(f)]).astype(np.float32))
+            y, s = model.step(x, s, draws=draws.next())
+            ref.append(y.numpy())
+        np.testing.assert_allclose(out, np.stack(ref), rtol=1e-4, atol=1e-4)
+        outs[ramp] = out
+    assert not np.array_equal(outs[2.0], outs[0.0])  # the ramp changes the draws
+    with pytest.raises(ValueError, match="piece_genre_ramp needs"):
+        ModelConfig(pieces=4, genre_input=2, context=2, piece_genre=1.0, piece_genre_ramp=2.0)
+    with pytest.raises(ValueError, match="must not be"):
+        ModelConfig(pieces=4, genre_input=2, context=2, piece_genre=1.0, piece_genre_start=-1.0)
 
 
 def test_the_song_prior_raises_the_pieces_of_the_training_song_that_sounds_nearest() -> None:

@@ -110,6 +110,13 @@ class ModelConfig:
     #   piece_genre (pieces.genre_leans)
     piece_genre_hold_tau: float = 100.0  # frames: the time constant of the stream's lean
     piece_genre_hold_share: float = 0.8  # 0..1: the share of the training dances' lean held to
+    piece_genre_ramp: float = 0.0  # with piece_genre and piece_pace_genre, > 0: the genre
+    #   prior's weight grows as a stream hears the song: piece_genre_start + (piece_genre -
+    #   piece_genre_start) s ** piece_genre_ramp, s the mass of the steady genre reading (1 -
+    #   exp(-n / piece_pace_genre_tau) after n frames of a fresh stream, kept through a rest);
+    #   0: piece_genre throughout (off). In the live step only, as piece_genre
+    piece_genre_start: float = 0.0  # with piece_genre_ramp: the genre prior's weight at a
+    #   stream's first frame
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHS:
@@ -153,12 +160,13 @@ class ModelConfig:
             or self.piece_genre_hold < 0
             or not (self.piece_genre_hold_tau >= 1)
             or not (0.0 <= self.piece_genre_hold_share <= 1.0)
+            or min(self.piece_genre_ramp, self.piece_genre_start) < 0
             or not (self.piece_temperature > 0)
         ):
             raise ValueError(
                 "pieces, piece_fade, piece_match, piece_velocity, piece_genre, piece_song, "
-                "piece_songs, piece_pace, piece_pace_band, piece_next and piece_genre_hold must "
-                "not be negative, piece_length, piece_pace_tau, piece_pace_genre_tau and "
+                "piece_songs, piece_pace, piece_pace_band, piece_next, piece_genre_hold, "
+                "piece_genre_ramp and piece_genre_start must not be negative, piece_length, piece_pace_tau, piece_pace_genre_tau and "
                 "piece_genre_hold_tau must be at least 1, piece_pace_genre and "
                 "piece_genre_hold_share in 0..1, and piece_temperature above 0"
             )
@@ -173,6 +181,10 @@ class ModelConfig:
             )
         if self.piece_genre and not (self.pieces and self.genre_input):
             raise ValueError("piece_genre needs a piece head (pieces) and genre_input")
+        if self.piece_genre_ramp and not (self.piece_genre and self.piece_pace_genre):
+            raise ValueError(
+                "piece_genre_ramp needs piece_genre and piece_pace_genre (the steady genre reading)"
+            )
         if self.piece_song and not (self.pieces and self.genre_input):
             raise ValueError("piece_song needs a piece head (pieces) and genre_input")
         if self.piece_pace and not self.pieces:

@@ -216,6 +216,8 @@ class FastStep:
         self.piece_velocity = float(cfg.piece_velocity)
         self.piece_match = float(cfg.piece_match)
         self.piece_genre_w = float(cfg.piece_genre)
+        self.piece_genre_w0 = float(cfg.piece_genre_start)  # ... growing from this (a ramp)
+        self.piece_genre_k = float(cfg.piece_genre_ramp)  # ... with this power of the reading
         self.piece_genre = (  # (Q, G): how typical each piece is of each genre
             _f32(w("piece_genre")) if cfg.piece_genre else np.zeros((0, 0), np.float32)
         )
@@ -350,6 +352,8 @@ class FastStep:
             self.piece_match,
             self.piece_genre,
             self.piece_genre_w,
+            self.piece_genre_w0,
+            self.piece_genre_k,
             self.hold_w,
             self.lean_targets,
             self.lean_a,

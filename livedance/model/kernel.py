@@ -406,6 +406,8 @@ def run_frames(
     piece_match,
     pgenre,
     piece_genre_w,
+    piece_genre_w0,
+    piece_genre_k,
     hold_w,
     lean_target,
     lean_a,
@@ -507,6 +509,15 @@ def run_frames(
             if piece_genre_w > 0.0 and pst[1] == 0:  # the genre prior, as DanceModel.step
                 named = _first_max(gp, G)  # the genre the music estimator names
                 wg = np.float32(piece_genre_w)
+                if piece_genre_k > 0.0:  # the ramp: from piece_genre_w0 as the reading fills
+                    mass = np.float32(0.0)
+                    for g in range(G):
+                        mass += gavg[g]
+                    mass = min(max(mass, np.float32(0.0)), np.float32(1.0))
+                    gw0 = np.float32(piece_genre_w0)
+                    wg = np.float32(
+                        gw0 + (wg - gw0) * np.float32(mass ** np.float32(piece_genre_k))
+                    )
                 for i in range(Q):
                     yr[i] += pgenre[i, named] * wg
                 if hold_w > 0.0 and pst[0] >= 0:  # the genre hold: more, the further it drifted

@@ -403,11 +403,20 @@ class DanceModel(nn.Module):
         new["prev"] = frame
         return frame
 
-    def _genre_bias(self, genre_p: Tensor) -> Tensor:
+    def _genre_bias(self, genre_p: Tensor, genre_avg: Tensor | None = None) -> Tensor:
         """(B, Q) float32: ``piece_genre`` times the column of the ``piece_genre`` table of the
-        genre the estimator names (its likeliest, the first of equals), as the compiled step."""
+        genre the estimator names (its likeliest, the first of equals); with
+        ``piece_genre_ramp``, the weight grows from ``piece_genre_start`` with the mass of the
+        steady reading ``genre_avg`` (B, G) (this frame's), as the compiled step."""
+        cfg = self.config
         table = self.piece_genre[:, genre_p.argmax(1)].T  # (B, Q)
-        return table * torch.tensor(self.config.piece_genre, dtype=table.dtype)
+        w = torch.tensor(cfg.piece_genre, dtype=table.dtype)
+        if cfg.piece_genre_ramp:
+            s = genre_avg.sum(1).clamp(0.0, 1.0)  # (B,)
+            w0 = torch.tensor(cfg.piece_genre_start, dtype=table.dtype)
+            k = torch.tensor(cfg.piece_genre_ramp, dtype=table.dtype)
+            return table * (w0 + (w - w0) * s**k).unsqueeze(1)
+        return table * w
 
     def _hold_bias(self, genre_p: Tensor, lean: Tensor, piece: Tensor) -> Tensor:
         """(B, Q) float32: the genre hold at a draw: ``piece_genre_hold`` times how far the
@@ -498,7 +507,7 @@ class DanceModel(nn.Module):
         prior (as the dances go on)."""
         cfg = self.config
         if cfg.piece_genre:
-            y = y + self._genre_bias(genre_p)
+            y = y + self._genre_bias(genre_p, new.get("genre_avg"))
         if cfg.piece_genre_hold:
             y = y + self._hold_bias(genre_p, old["genre_lean"], old["piece"])
         if cfg.piece_song:
