@@ -267,6 +267,28 @@ def test_piece_genres_say_how_typical_each_piece_is_of_each_genre() -> None:
         assert ((own - row) ** 2).sum(1).min() < ((other - row) ** 2).sum(1).min()
 
 
+def both_steps(model: DanceModel, feats: np.ndarray, temperature: float = 1.0):
+    """``feats`` (T, 28) raw through ``model``'s compiled step and its torch step, seed 5 each:
+    (the compiled step's poses (T, P), its state, the torch step's poses, its state)."""
+    from livedance.features import FeatureConfig
+    from livedance.model.faststep import FastStep
+    from livedance.model.sampling import ContextState, Draws, context_indices
+
+    fs = FastStep(model)
+    st = fs.init_state()
+    st.seed(5)
+    st.temperature[0] = temperature
+    out = np.stack([fs.step(f, st) for f in feats])
+    draws, s = Draws(5, P), model.init_state(1)
+    ctx = ContextState(context_indices(FeatureConfig().names), 4, 28)
+    ref = []
+    for f in feats:
+        x = torch.from_numpy(np.concatenate([f, ctx.update(f)]).astype(np.float32))
+        y, s = model.step(x, s, temperature=temperature, draws=draws.next())
+        ref.append(y.numpy())
+    return out, st, np.stack(ref), s
+
+
 def genre_piece_model(
     weight: float,
     G: int = 3,
@@ -335,10 +357,6 @@ def test_the_genre_prior_raises_the_pieces_of_the_genre_the_music_estimator_name
 def test_the_genre_prior_grows_as_the_stream_hears_the_song() -> None:
     """piece_genre_ramp: from piece_genre_start at a fresh stream to piece_genre once the steady
     genre reading is full, with the ramp's power of its mass; the compiled step alike."""
-    from livedance.features import FeatureConfig
-    from livedance.model.faststep import FastStep
-    from livedance.model.sampling import ContextState, Draws, context_indices
-
     model = genre_piece_model(4.0, pace=5.0, pace_genre=1.0, ramp=2.0, start=0.5)
     genre_p = torch.tensor([[0.2, 0.5, 0.3]] * 3)
     avg = torch.tensor([[0.0, 0.0, 0.0], [0.1, 0.2, 0.2], [0.3, 0.4, 0.3]])  # mass 0, 0.5, 1
@@ -354,18 +372,8 @@ def test_the_genre_prior_grows_as_the_stream_hears_the_song() -> None:
         model = genre_piece_model(4.0, pace=5.0, pace_genre=1.0, ramp=ramp, start=0.5)
         with torch.no_grad():
             model.head.weight.mul_(5.0)
-        fs = FastStep(model)
-        st = fs.init_state()
-        st.seed(5)
-        out = np.stack([fs.step(f, st) for f in feats])
-        draws, s = Draws(5, P), model.init_state(1)
-        ctx = ContextState(context_indices(FeatureConfig().names), 4, 28)
-        ref = []
-        for f in feats:
-            x = torch.from_numpy(np.concatenate([f, ctx.update(f)]).astype(np.float32))
-            y, s = model.step(x, s, draws=draws.next())
-            ref.append(y.numpy())
-        np.testing.assert_allclose(out, np.stack(ref), rtol=1e-4, atol=1e-4)
+        out, _, ref, _ = both_steps(model, feats)
+        np.testing.assert_allclose(out, ref, rtol=1e-4, atol=1e-4)
         outs[ramp] = out
     assert not np.array_equal(outs[2.0], outs[0.0])  # the ramp changes the draws
     with pytest.raises(ValueError, match="piece_genre_ramp needs"):
@@ -629,8 +637,7 @@ def test_the_transition_prior_raises_the_pieces_that_follow_the_one_being_danced
 @pytest.mark.parametrize("temperature", [1.0, 0.5, 0.0])
 def test_the_compiled_step_draws_with_the_priors_as_the_torch_step(temperature) -> None:
     from livedance.features import FeatureConfig
-    from livedance.model.faststep import FastStep
-    from livedance.model.sampling import ContextState, Draws, context_indices
+    from livedance.model.sampling import ContextState, context_indices
 
     feats = np.random.default_rng(1).normal(size=(90, 28)).astype(np.float32)
     ctx = ContextState(context_indices(FeatureConfig().names), 4, 28)
@@ -651,19 +658,8 @@ def test_the_compiled_step_draws_with_the_priors_as_the_torch_step(temperature) 
                 z = (music[[15, 40, 65, 85], 28:] - model.genre_mean) / model.genre_std
                 model.song_context.copy_(z)
                 assert len(set(model.nearest_song(music).tolist())) == 4
-        fs = FastStep(model)
-        st = fs.init_state()
-        st.seed(5)
-        st.temperature[0] = temperature
-        out = np.stack([fs.step(f, st) for f in feats])
-        draws, s = Draws(5, P), model.init_state(1)
-        ctx = ContextState(context_indices(FeatureConfig().names), 4, 28)
-        ref = []
-        for f in feats:
-            x = torch.from_numpy(np.concatenate([f, ctx.update(f)]).astype(np.float32))
-            y, s = model.step(x, s, temperature=temperature, draws=draws.next())
-            ref.append(y.numpy())
-        np.testing.assert_allclose(out, np.stack(ref), rtol=1e-4, atol=1e-4)
+        out, st, ref, s = both_steps(model, feats, temperature)
+        np.testing.assert_allclose(out, ref, rtol=1e-4, atol=1e-4)
         if pace:  # the average pace, frame after frame, as the torch step keeps it
             assert float(st.pace[0]) == pytest.approx(float(s["pace"][0]), rel=1e-4)
         if pg:  # ... and the steady genre reading
