@@ -166,7 +166,8 @@ class ModelConfig:
             raise ValueError(
                 "pieces, piece_fade, piece_match, piece_velocity, piece_genre, piece_song, "
                 "piece_songs, piece_pace, piece_pace_band, piece_next, piece_genre_hold, "
-                "piece_genre_ramp and piece_genre_start must not be negative, piece_length, piece_pace_tau, piece_pace_genre_tau and "
+                "piece_genre_ramp and piece_genre_start must not be negative, piece_length, "
+                "piece_pace_tau, piece_pace_genre_tau and "
                 "piece_genre_hold_tau must be at least 1, piece_pace_genre and "
                 "piece_genre_hold_share in 0..1, and piece_temperature above 0"
             )
