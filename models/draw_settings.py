@@ -28,27 +28,7 @@ sys.path.insert(0, str(ROOT))
 from livedance.atomic import atomic_path, check_writable_dir  # noqa: E402
 from livedance.errors import ConfigError, LivedanceError  # noqa: E402
 from livedance.model.checkpoint import _torch_load, load_checkpoint  # noqa: E402
-from livedance.model.config import ModelConfig  # noqa: E402
-
-# ModelConfig's settings that act at a draw of the live step only (never in training), each a
-# number; the first of each group turns a prior on (its tables then exist in the checkpoint)
-DRAW_SETTINGS = (
-    "piece_genre",
-    "piece_next",
-    "piece_song",
-    "piece_pace",
-    "piece_pace_tau",
-    "piece_pace_band",
-    "piece_pace_genre",
-    "piece_pace_genre_tau",
-    "piece_genre_hold",
-    "piece_genre_hold_tau",
-    "piece_genre_hold_share",
-    "piece_genre_ramp",
-    "piece_genre_start",
-)
-SWITCHES = ("piece_genre", "piece_next", "piece_song", "piece_pace", "piece_pace_genre",
-            "piece_genre_hold")  # fmt: skip
+from livedance.model.config import DRAW_PRIORS, DRAW_SETTINGS  # noqa: E402
 
 
 def parse_settings(items: list[str]) -> dict[str, float]:
@@ -75,7 +55,7 @@ def with_draw_settings(base: str | Path, out: str | Path, settings: dict[str, fl
     base_ck = load_checkpoint(base, reader="numpy")  # a readable checkpoint, or its error
     old = base_ck.config
     for key, value in settings.items():
-        if key in SWITCHES and (getattr(old, key) > 0) != (value > 0):
+        if key in DRAW_PRIORS and (getattr(old, key) > 0) != (value > 0):
             raise ConfigError(
                 f"{key}={value:g}: {key} is {getattr(old, key):g} in {base}; a prior can be "
                 "re-weighted here, not turned on or off (its tables are built by training)"
@@ -111,8 +91,6 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args[0]} -> {path} ({changed})")
     return 0
 
-
-assert set(SWITCHES) <= set(DRAW_SETTINGS) <= {f.name for f in dataclasses.fields(ModelConfig)}
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -13,6 +13,7 @@ from helpers import REPO
 
 from livedance.model import SAMPLING_MODEL
 from livedance.model.checkpoint import _torch_load, load_checkpoint
+from livedance.model.config import DRAW_PRIORS, DRAW_SETTINGS
 
 SCRIPT = REPO / "models" / "draw_settings.py"
 pytestmark = pytest.mark.skipif(not SAMPLING_MODEL.is_file(), reason="shipped model not present")
@@ -96,8 +97,8 @@ def test_every_draw_setting_is_danced_alike_by_both_steps(tmp_path) -> None:
     spec = importlib.util.spec_from_file_location("draw_settings", SCRIPT)
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)
-    assert set(new) | {"piece_song"} == set(script.DRAW_SETTINGS)  # every one but the song prior
-    on = {k: v for k, v in new.items() if k not in script.SWITCHES or getattr(base.config, k) > 0}
+    assert set(new) | {"piece_song"} == set(DRAW_SETTINGS)  # every one but the song prior
+    on = {k: v for k, v in new.items() if k not in DRAW_PRIORS or getattr(base.config, k) > 0}
     assert set(on) == set(new)  # the shipped model has every one of these priors on
     out = tmp_path / "all.pt"
     r = _run(str(SAMPLING_MODEL), str(out), *(f"{k}={v}" for k, v in new.items()))

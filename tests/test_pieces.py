@@ -11,6 +11,7 @@ import torch
 
 from livedance.errors import ConfigError
 from livedance.model.checkpoint import load_checkpoint
+from livedance.model.config import DRAW_SETTINGS
 from livedance.model.network import DanceModel, ModelConfig
 from livedance.model.pieces import (
     JOIN_FREE,
@@ -744,6 +745,13 @@ def test_piece_training_stores_the_prior_tables_and_the_priors_leave_training_al
                                "pace_genre_ref", "genre_lean_ref"}  # fmt: skip
     for k in a:  # the priors act in the live step only: training gives the same weights
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
+    other = {k: getattr(mc, k) * 0.5 or 0.5 for k in DRAW_SETTINGS}  # every draw setting
+    torch.manual_seed(0)  # ... another value, the priors still on: the same tensors, tables too
+    again = train_model(seqs[:3], seqs[3:], dataclasses.replace(mc, **other),
+                        tiny_train(epochs=3, **off), DWM23, progress=False).model.state_dict()  # fmt: skip
+    assert set(again) == set(b)
+    for k in b:
+        torch.testing.assert_close(again[k], b[k], rtol=0, atol=0)
     res = runs[1.5]
     assert res.model.config.piece_songs == 3  # one column and one context per training song
     for name, shape in (("piece_genre", (6, 2)), ("piece_song", (6, 3))):

@@ -6,11 +6,24 @@ importing torch; ``livedance.model.network`` builds the PyTorch modules from it.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field, fields
 
 from livedance.model.sampling import CONTEXT_CHANNELS
 
 ARCHS: tuple[str, ...] = ("lstm-sa", "lstm", "am", "sa", "cnn")
+
+
+def _draw(default: float, *, prior: bool = False):
+    """A setting that acts at a draw of the live step only, never in training, so that a trained
+    checkpoint can take another value (``DRAW_SETTINGS``, models/draw_settings.py)."""
+    return field(default=default, metadata={"draw": True, "prior": prior})
+
+
+def _prior(default: float):
+    """A draw setting (``_draw``) that turns a prior on the draw on (> 0): its tables exist only
+    in a checkpoint trained with it on, so a checkpoint's value can change but not turn it on or
+    off (``DRAW_PRIORS``)."""
+    return _draw(default, prior=True)
 
 
 @dataclass
@@ -66,31 +79,31 @@ class ModelConfig:
     piece_fade: float = 0.0  # with pieces, > 0: the join offset fades exponentially with this
     #   time constant in frames, across pieces, and the root's step and turn (velocities) are
     #   not joined; 0: it fades out linearly within each piece, on every channel
-    piece_genre: float = 0.0  # with pieces and genre_input, > 0: at a draw, each piece's logit
-    #   is raised by this times how typical the piece is of the genre the music genre estimator
-    #   names (log p(piece | genre) - log p(piece) on the training windows: the piece_genre
-    #   buffer); in the live step only (step and the compiled step), not in training
-    piece_song: float = 0.0  # with pieces and genre_input, > 0: at a draw, each piece's logit
-    #   is also raised by this times how typical the piece is of the training song whose music
-    #   sounds nearest (its mean normalised music context, the song_context buffer; the table is
-    #   the piece_song buffer); in the live step only, as piece_genre
+    piece_genre: float = _prior(0.0)  # with pieces and genre_input, > 0: at a draw, each piece's
+    #   logit is raised by this times how typical the piece is of the genre the music genre
+    #   estimator names (log p(piece | genre) - log p(piece) on the training windows: the
+    #   piece_genre buffer); in the live step only (step and the compiled step), not in training
+    piece_song: float = _prior(0.0)  # with pieces and genre_input, > 0: at a draw, each piece's
+    #   logit is also raised by this times how typical the piece is of the training song whose music
+    #   sounds nearest (its mean normalised music context, the song_context buffer; the table is the
+    #   piece_song buffer); in the live step only, as piece_genre
     piece_songs: int = 0  # with piece_song: how many training songs the prior knows (set by
     #   livedance train to the train split's songs; not written in a config)
-    piece_pace: float = 0.0  # with pieces, > 0: a pace prior, against long runs of fast or slow
-    #   pieces. The stream keeps its pace (pieces.pace_speed of each frame: the body's motion in
-    #   the world) averaged over the last piece_pace_tau frames; where its log ratio to the mean
+    piece_pace: float = _prior(0.0)  # with pieces, > 0: a pace prior, against long runs of fast or
+    #   slow pieces. The stream keeps its pace (pieces.pace_speed of each frame: the body's motion
+    #   in the world) averaged over the last piece_pace_tau frames; where its log ratio to the mean
     #   pace of the training dances is beyond +-piece_pace_band, each piece's logit at a draw is
     #   lowered by this times the excess times the piece's centred log speed (the piece_speed
-    #   buffer): slower pieces after a fast run, faster after a slow one. In the live step only,
-    #   as piece_genre
-    piece_next: float = 0.0  # with pieces, > 0: a transition prior. At a draw, each piece's
+    #   buffer): slower pieces after a fast run, faster after a slow one. In the live step only, as
+    #   piece_genre
+    piece_next: float = _prior(0.0)  # with pieces, > 0: a transition prior. At a draw, each piece's
     #   logit is raised by this times how often it follows the piece being danced in the
     #   training dances (log p(next | piece) - log p(next) over windows a piece apart: the
     #   piece_next buffer), so that a stream goes on as the real dances go on. In the live step
     #   only, as piece_genre
-    piece_pace_tau: float = 50.0  # frames: the time constant of the pace's average
-    piece_pace_band: float = 0.3  # the log ratio of the pace to the data's it lets be
-    piece_pace_genre: float = 0.0  # with piece_pace and genre_input, 0..1: the pace prior's
+    piece_pace_tau: float = _draw(50.0)  # frames: the time constant of the pace's average
+    piece_pace_band: float = _draw(0.3)  # the log ratio of the pace to the data's it lets be
+    piece_pace_genre: float = _prior(0.0)  # with piece_pace and genre_input, 0..1: the pace prior's
     #   reference moves towards the mean pace of the training dances of the genre that the music
     #   genre estimator has named over the last seconds (its probabilities averaged over
     #   piece_pace_genre_tau frames: a steady reading, not the frame's), where that genre is
@@ -99,8 +112,8 @@ class ModelConfig:
     #   plus this times min(log pace_genre_ref[genre] - log pace_ref, 0): 1, the genre's pace
     #   (the pace_genre_ref buffer); 0, the training dances' (off). In the live step only, as
     #   piece_genre (pieces.pace_targets)
-    piece_pace_genre_tau: float = 250.0  # frames: the time constant of that steady reading
-    piece_genre_hold: float = 0.0  # with piece_genre: at a draw, this times how far the
+    piece_pace_genre_tau: float = _draw(250.0)  # frames: the time constant of that steady reading
+    piece_genre_hold: float = _prior(0.0)  # with piece_genre: at a draw, this times how far the
     #   stream's lean towards the genre the music estimator names (the piece_genre table's value
     #   of the pieces danced, averaged over piece_genre_hold_tau frames) falls short of
     #   piece_genre_hold_share of the training dances' own (the genre_lean_ref buffer), times
@@ -108,14 +121,15 @@ class ModelConfig:
     #   pulled back harder, one dancing its genre's pieces is left to the genre prior alone. A
     #   fresh stream's lean is on target (no pull until it drifts). In the live step only, as
     #   piece_genre (pieces.genre_leans)
-    piece_genre_hold_tau: float = 100.0  # frames: the time constant of the stream's lean
-    piece_genre_hold_share: float = 0.8  # 0..1: the share of the training dances' lean held to
-    piece_genre_ramp: float = 0.0  # with piece_genre and piece_pace_genre, > 0: the genre
+    piece_genre_hold_tau: float = _draw(100.0)  # frames: the time constant of the stream's lean
+    piece_genre_hold_share: float = _draw(0.8)  # 0..1: the share of the training dances' lean
+    #   held to
+    piece_genre_ramp: float = _draw(0.0)  # with piece_genre and piece_pace_genre, > 0: the genre
     #   prior's weight grows as a stream hears the song: piece_genre_start + (piece_genre -
     #   piece_genre_start) s ** piece_genre_ramp, s the mass of the steady genre reading (1 -
     #   exp(-n / piece_pace_genre_tau) after n frames of a fresh stream, kept through a rest);
     #   0: piece_genre throughout (off). In the live step only, as piece_genre
-    piece_genre_start: float = 0.0  # with piece_genre_ramp: the genre prior's weight at a
+    piece_genre_start: float = _draw(0.0)  # with piece_genre_ramp: the genre prior's weight at a
     #   stream's first frame
 
     def __post_init__(self) -> None:
@@ -241,3 +255,10 @@ class ModelConfig:
         if self.pieces:
             return self.pieces
         return K * (1 + 2 * P) if K else P
+
+
+# the settings marked beside their fields above: every draw setting, and those that turn a prior on
+DRAW_SETTINGS: tuple[str, ...] = tuple(
+    f.name for f in fields(ModelConfig) if f.metadata.get("draw")
+)
+DRAW_PRIORS: tuple[str, ...] = tuple(f.name for f in fields(ModelConfig) if f.metadata.get("prior"))
