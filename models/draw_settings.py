@@ -78,8 +78,8 @@ def with_draw_settings(base: str | Path, out: str | Path, settings: dict[str, fl
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     if len(args) < 3:
-        print("usage: models/draw_settings.py BASE OUT KEY=VALUE [KEY=VALUE ...]", file=sys.stderr)
-        print("livedance: error: give BASE, OUT and at least one KEY=VALUE", file=sys.stderr)
+        print("livedance: error: give BASE, OUT and at least one KEY=VALUE (usage: "
+              "models/draw_settings.py BASE OUT KEY=VALUE [KEY=VALUE ...])", file=sys.stderr)  # fmt: skip
         return 2
     try:
         settings = parse_settings(args[2:])

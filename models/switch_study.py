@@ -20,7 +20,6 @@ pace). Bad input gets one ``livedance: error:`` line and exit code 2.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -29,27 +28,31 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from livedance.cli.main import Parser  # noqa: E402
 from livedance.errors import LivedanceError  # noqa: E402
 from livedance.eval import genre as G  # noqa: E402
 from livedance.eval import harness as ev  # noqa: E402
 from livedance.model.dancer import Dancer, load_dancer  # noqa: E402
 from livedance.model.faststep import FastState  # noqa: E402
 
-PARTS = {
-    "context": ("ctx_mean", "ctx_var", "ctx_cov", "ctx_ring", "ctx_pos", "ctx_fmean", "ctx_fring",
-                "ctx_fsq"),
-    "reading": ("genre_avg",),
-    "lean": ("genre_lean",),
-    "pace": ("pace",),
-}  # fmt: skip
+PARTS = {  # each part's fields of the compiled step's state (FastState)
+    "context": lambda name: name.startswith("ctx_"),  # every field of the music context
+    "reading": lambda name: name == "genre_avg",
+    "lean": lambda name: name == "genre_lean",
+    "pace": lambda name: name == "pace",
+}
 WITHIN_S = 10.0  # issue 11's bound on a switch's delay
+
+
+def part_fields(state: FastState, parts: tuple[str, ...]) -> list[str]:
+    """The names of the fields of ``state`` that ``parts`` (keys of ``PARTS``) cover."""
+    return [name for name in vars(state) if any(PARTS[part](name) for part in parts)]
 
 
 def reset_parts(state: FastState, fresh: FastState, parts: tuple[str, ...]) -> None:
     """Set the ``parts`` (keys of ``PARTS``) of ``state`` to ``fresh``'s, in place."""
-    for part in parts:
-        for name in PARTS[part]:
-            getattr(state, name)[...] = getattr(fresh, name)
+    for name in part_fields(state, parts):
+        getattr(state, name)[...] = getattr(fresh, name)
 
 
 def chain_dance(d: Dancer, a, b, seed: int, parts: tuple[str, ...]) -> np.ndarray:
@@ -88,7 +91,7 @@ def study(model: str, data: str, seeds: int, parts: tuple[str, ...], log=print) 
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="models/switch_study.py", description=__doc__.split("\n")[0])
+    p = Parser(prog="models/switch_study.py", description=__doc__.split("\n")[0])
     p.add_argument("model")
     p.add_argument("--seeds", type=int, default=10)
     p.add_argument("--reset", default="", help=f"parts, comma-separated: {', '.join(PARTS)}")

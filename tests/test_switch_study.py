@@ -34,8 +34,10 @@ def test_a_reset_takes_the_named_parts_back_to_a_fresh_streams_and_leaves_the_re
     fresh = d.fast.init_state()
     before = {k: np.copy(v) for k, v in vars(d.state).items()}
     script.reset_parts(d.state, fresh, ("reading", "context"))
+    names = script.part_fields(d.state, ("reading", "context"))
+    assert "genre_avg" in names and "ctx_ring" in names and "pace" not in names
     for name, value in vars(d.state).items():
-        reset = name in script.PARTS["reading"] + script.PARTS["context"]
+        reset = name in names
         np.testing.assert_array_equal(value, getattr(fresh, name) if reset else before[name])
         if reset and name in ("genre_avg", "ctx_pos"):
             assert not np.array_equal(before[name], value)  # 300 frames had filled them
@@ -59,7 +61,11 @@ def test_with_nothing_reset_the_delays_are_the_evals(dwm_dir) -> None:
 
 @pytest.mark.parametrize(
     ("args", "message"),
-    [(["--reset", "context,memory"], "--reset 'context,memory'"), (["--seeds", "0"], "--seeds 0")],
+    [
+        (["--reset", "context,memory"], "--reset 'context,memory'"),
+        (["--seeds", "0"], "--seeds 0"),
+        (["--seeds", "ten"], "argument --seeds: invalid int value: 'ten'"),
+    ],
 )
 def test_bad_arguments_get_one_error_line(args: list[str], message: str) -> None:
     r = subprocess.run([sys.executable, str(SCRIPT), str(SAMPLING_MODEL), *args],

@@ -63,9 +63,11 @@ class Parser(argparse.ArgumentParser):
                 if word.startswith("-") and close:
                     message += f" (did you mean {close[0]}?)"
                     break
-        cmd = getattr(self, "command", None) or self.prog.removeprefix("livedance").strip()
-        where = f" {cmd}" if cmd else ""
-        print(f"livedance: error: {message} (see 'livedance{where} --help')", file=sys.stderr)
+        hint = self.prog  # a script of the project's own (models/*.py) is named as it is
+        if self.prog.startswith("livedance"):
+            cmd = getattr(self, "command", None) or self.prog.removeprefix("livedance").strip()
+            hint = f"livedance {cmd}" if cmd else "livedance"
+        print(f"livedance: error: {message} (see '{hint} --help')", file=sys.stderr)
         sys.exit(2)
 
 
