@@ -15,6 +15,7 @@ from livedance.model.config import DRAW_SETTINGS
 from livedance.model.network import DanceModel, ModelConfig
 from livedance.model.pieces import (
     JOIN_FREE,
+    _cluster_sums,
     draw_piece,
     fade,
     fit_pieces,
@@ -34,7 +35,7 @@ from livedance.model.pieces import (
 )
 from livedance.model.poses import pose_channel_names
 from livedance.skeleton import DWM23
-from livedance.train.loop import train_model
+from livedance.train.loop import Prepared, chunk_labels, train_model, with_piece_labels
 from tests.test_train import dwm_sequences, tiny_train
 
 P = 73
@@ -159,6 +160,36 @@ def test_labels_name_the_piece_that_starts_at_each_frame() -> None:
     mask[0, 6, 5] = False
     masked = model.piece_labels(stream[None], mask)[0]
     assert (masked[4:8] == -1).all() and masked[1] == 2 and masked[9] == 3
+
+
+def test_chunk_labels_cut_from_the_sequences_are_the_chunks_own() -> None:
+    model = piece_model(Q=4, n=3)
+    book = model.piece_book
+    order = [2, 0, 3, 1, 1, 2, 0, 3, 3, 0]  # a dance of whole pieces, each a window of 4 frames
+    poses = torch.cat([book[q] for q in order]) + 0.05 * torch.randn(4 * len(order), P)
+    mask = torch.ones_like(poses, dtype=torch.bool)
+    mask[17, 3] = mask[30, 60] = False  # unknown channels: no label for the windows over them
+    data = with_piece_labels(model, [Prepared("s", torch.zeros(len(poses), 28), poses, mask)])
+    assert (data[0].labels >= 0).sum() > 20
+    for length in (3, 4, 9, 40):  # a chunk no longer than a piece has no whole window at all
+        starts = [(data[0], s) for s in range(len(poses) - length + 1)]
+        chunks = torch.stack([poses[s : s + length] for _, s in starts])
+        masks = torch.stack([mask[s : s + length] for _, s in starts])
+        want = model.piece_labels(chunks, masks)
+        assert torch.equal(chunk_labels(starts, length, 3), want), length
+    assert chunk_labels([(Prepared("s", poses, poses, mask), 0)], 9, 3) is None  # none to cut
+
+
+def test_the_codebooks_cluster_sums_are_np_add_at_s_floats() -> None:
+    rng = np.random.default_rng(0)
+    X = (rng.standard_normal((3000, 40)) * 3).astype(np.float32)
+    label = rng.integers(0, 50, len(X))
+    label[label == 7] = 8  # a cluster without a member
+    n = np.bincount(label, minlength=50)
+    want = np.zeros((50, 40))
+    np.add.at(want, label, X)
+    got = _cluster_sums(X, label, n)
+    assert got.shape == (49, 40) and np.array_equal(got, want[n > 0])
 
 
 def test_a_stream_dances_each_drawn_piece_to_its_end_then_draws_the_next() -> None:

@@ -620,7 +620,7 @@ def test_chunk_streams_carry_each_row_on_through_its_song() -> None:
     rng = np.random.default_rng(0)
     starts, fresh_seen = [], []
     for step in range(12):
-        f, p, m, fresh, g = streams.next(10, rng)
+        (f, p, m, g, _), fresh = streams.next(10, rng)
         assert f.shape == (6, 10, 1) and p.shape == (6, 10, 3) and fresh.dtype == torch.bool
         first = f[:, 0, 0]
         song = (first // 1000).long()

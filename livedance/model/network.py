@@ -597,6 +597,7 @@ class DanceModel(nn.Module):
         genre: Tensor | None = None,
         genre_weight: float = 0.0,
         final_state: list[State] | None = None,
+        labels: Tensor | None = None,
     ) -> tuple[Tensor, Tensor | None]:
         """Unroll over a chunk.
 
@@ -617,6 +618,9 @@ class DanceModel(nn.Module):
             genre_weight: weight of its cross-entropy.
             final_state: a list that the state after the chunk's last frame is appended to
                 (training that carries a stream on from chunk to chunk, ``train.carry_chunks``).
+            labels: (B, T) long, a piece model's labels of ``targets`` and ``mask`` where the
+                caller has them already (``piece_labels``' own, as ``chunk_labels`` cuts them
+                from a whole sequence's); None: ``piece_labels`` finds them.
 
         Returns:
             (output (B, T, P), loss or None). The loss is MSEM of the poses (with a mixture
@@ -630,7 +634,8 @@ class DanceModel(nn.Module):
         if targets is not None and teacher is None:
             teacher = torch.ones(T, dtype=torch.bool)
         K, Q = self.config.mixtures, self.config.pieces
-        labels = self.piece_labels(targets, mask) if Q and targets is not None else None
+        if labels is None and Q and targets is not None:
+            labels = self.piece_labels(targets, mask)
         piece_ce, piece_n = features.new_zeros(()), features.new_zeros(())
         outs: list[Tensor] = []
         nll, count = features.new_zeros(()), features.new_zeros(())

@@ -70,6 +70,13 @@ def _sq_dist(x: np.ndarray, c: np.ndarray, xx: np.ndarray) -> np.ndarray:
     return xx[:, None] - 2.0 * (x @ c.T) + (c * c).sum(1)[None]
 
 
+def _cluster_sums(X: np.ndarray, label: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """The float64 sum of the rows of ``X`` (N, D) in each cluster with a member (``n`` > 0,
+    in cluster order), each added in row order: the floats of ``np.add.at``, bit for bit, in a
+    fifth of its time (the shipped codebook's fit: 12 s, 55 s with ``np.add.at``)."""
+    return np.stack([X[label == q].sum(0, dtype=np.float64) for q in np.flatnonzero(n)])
+
+
 def fit_pieces(
     poses: list[np.ndarray],
     masks: list[np.ndarray],
@@ -106,11 +113,9 @@ def fit_pieces(
         d2 = np.minimum(d2, ((sub - sub[i]) ** 2).sum(1))
     for _ in range(iterations):  # Lloyd
         label = _sq_dist(X, centres, xx).argmin(1)
-        sums = np.zeros_like(centres, dtype=np.float64)
-        np.add.at(sums, label, X)
         n = np.bincount(label, minlength=count)
         filled = n > 0
-        centres[filled] = (sums[filled] / n[filled, None]).astype(np.float32)
+        centres[filled] = (_cluster_sums(X, label, n) / n[filled, None]).astype(np.float32)
     d = _sq_dist(X, centres, xx)
     medoid = d.argmin(0)  # the real window nearest each centre
     label = d.argmin(1)

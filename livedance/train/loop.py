@@ -38,6 +38,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -92,6 +93,44 @@ class Prepared:
     poses: torch.Tensor  # (T, P)
     mask: torch.Tensor  # (T, P) bool
     genre: str = "?"
+    labels: torch.Tensor | None = None  # (T,) long: a piece model's, ``with_piece_labels``
+
+
+class Chunks(NamedTuple):
+    """A batch of chunks of ``Prepared`` sequences: (B, L, F), (B, L, P), (B, L, P) bool, with
+    genre ids the chunks' genre labels (B,) (else None), and where each chunk starts (the
+    sequence and its frame) for ``chunk_labels``."""
+
+    features: torch.Tensor
+    poses: torch.Tensor
+    mask: torch.Tensor
+    genre: torch.Tensor | None
+    starts: list[tuple[Prepared, int]]
+
+
+def with_piece_labels(model: DanceModel, data: list[Prepared]) -> list[Prepared]:
+    """``data`` with each sequence's piece labels (``DanceModel.piece_labels`` of the whole
+    sequence), so that a training step cuts a chunk's from them (``chunk_labels``) rather than
+    finding them again at every step (0.16 s of a batch's 1.1-1.3 s with the shipped recipe)."""
+    with torch.no_grad():
+        return [
+            dataclasses.replace(d, labels=model.piece_labels(d.poses[None], d.mask[None])[0])
+            for d in data
+        ]
+
+
+def chunk_labels(starts: list[tuple[Prepared, int]], length: int, n: int) -> torch.Tensor | None:
+    """(B, ``length``) long: the labels ``DanceModel.piece_labels`` gives the chunks of
+    ``length`` frames at ``starts`` (pieces of ``n`` frames), cut from their sequences' own
+    (``with_piece_labels``; the same labels, tests/test_pieces.py): -1 at a chunk's first frame
+    and its last ``n``, whose windows leave it. None where a sequence has none."""
+    if any(d.labels is None for d, _ in starts):
+        return None
+    out = torch.full((len(starts), length), -1, dtype=torch.long)
+    if length > n:
+        for row, (d, s) in enumerate(starts):
+            out[row, 1 : length - n + 1] = d.labels[s + 1 : s + length - n + 1]
+    return out
 
 
 @dataclass
@@ -383,9 +422,8 @@ def sample_chunks(
     rng: np.random.Generator,
     genre_balance: float = 0.0,
     genre_ids: dict[str, int] | None = None,
-) -> tuple[torch.Tensor, ...]:
-    """n random chunks, sequences chosen by ``chunk_weights``: (n, L, F), (n, L, P), (n, L, P),
-    and with ``genre_ids`` the chunks' genre labels (n,)."""
+) -> Chunks:
+    """n random chunks, sequences chosen by ``chunk_weights``."""
     usable = _usable(data, length)
     which = rng.choice(len(usable), size=n, p=chunk_weights(usable, length, genre_balance))
     starts = [(usable[i], int(rng.integers(0, len(usable[i].poses) - length + 1))) for i in which]
@@ -402,15 +440,16 @@ def _usable(data: list[Prepared], length: int) -> list[Prepared]:
 
 def _chunk_batch(
     starts: list[tuple[Prepared, int]], length: int, genre_ids: dict[str, int] | None
-) -> tuple[torch.Tensor, ...]:
-    """The chunks of ``length`` frames at (sequence, start) ``starts``: (n, L, F), (n, L, P),
-    (n, L, P), and with ``genre_ids`` their genre labels (n,)."""
+) -> Chunks:
+    """The chunks of ``length`` frames at (sequence, start) ``starts``, with ``genre_ids``
+    their genre labels."""
     f = torch.stack([d.features[s : s + length] for d, s in starts])
     p = torch.stack([d.poses[s : s + length] for d, s in starts])
     m = torch.stack([d.mask[s : s + length] for d, s in starts])
-    if genre_ids is None:
-        return f, p, m
-    return f, p, m, torch.tensor([genre_ids.get(d.genre, 0) for d, _ in starts], dtype=torch.long)
+    g = None
+    if genre_ids is not None:
+        g = torch.tensor([genre_ids.get(d.genre, 0) for d, _ in starts], dtype=torch.long)
+    return Chunks(f, p, m, g, starts)
 
 
 class ChunkStreams:
@@ -442,9 +481,8 @@ class ChunkStreams:
         left = int(rng.integers(1, self.carry + 1)) if first else self.carry
         return [d, start, left]
 
-    def next(self, length: int, rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
-        """The next chunk of every row: (B, L, F), (B, L, P), (B, L, P), the rows that start
-        afresh (B,) bool, and with ``genre_ids`` the rows' genre labels (B,)."""
+    def next(self, length: int, rng: np.random.Generator) -> tuple[Chunks, torch.Tensor]:
+        """The next chunk of every row, and the rows that start afresh (B,) bool."""
         starts, fresh = [], []
         for r in range(self.batch):
             row = self.rows[r]
@@ -454,8 +492,7 @@ class ChunkStreams:
             starts.append((row[0], row[1]))
             fresh.append(new)
             row[1], row[2] = row[1] + length, row[2] - 1
-        f, p, m, *g = _chunk_batch(starts, length, self.genre_ids)
-        return (f, p, m, torch.tensor(fresh), *g)
+        return _chunk_batch(starts, length, self.genre_ids), torch.tensor(fresh)
 
 
 def carried_state(model: DanceModel, state: dict | None, fresh: torch.Tensor) -> dict | None:
@@ -471,19 +508,10 @@ def carried_state(model: DanceModel, state: dict | None, fresh: torch.Tensor) ->
     return out
 
 
-def fixed_chunks(
-    data: list[Prepared], length: int
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None:
+def fixed_chunks(data: list[Prepared], length: int) -> Chunks | None:
     """Every non-overlapping chunk of every sequence, in order (validation)."""
-    f, p, m = [], [], []
-    for d in data:
-        for s in range(0, len(d.poses) - length + 1, length):
-            f.append(d.features[s : s + length])
-            p.append(d.poses[s : s + length])
-            m.append(d.mask[s : s + length])
-    if not f:
-        return None
-    return torch.stack(f), torch.stack(p), torch.stack(m)
+    starts = [(d, s) for d in data for s in range(0, len(d.poses) - length + 1, length)]
+    return _chunk_batch(starts, length, None) if starts else None
 
 
 def sequence_terms(
@@ -530,7 +558,7 @@ def teacher_pattern(
 
 def evaluate(
     model: DanceModel,
-    chunks,
+    chunks: Chunks | None,
     cfg: TrainConfig,
     auto: bool,
     bone_loss: BoneLoss | None = None,
@@ -543,7 +571,7 @@ def evaluate(
     if chunks is None:
         return float("nan")
     model.eval()
-    f, p, m = chunks
+    f, p, m = chunks.features, chunks.poses, chunks.mask
     total, n = 0.0, 0
     with torch.no_grad(), torch.random.fork_rng():
         torch.manual_seed(0)  # a sampling model's draws: the same every epoch
@@ -558,6 +586,7 @@ def evaluate(
                 velocity_weight=cfg.velocity_weight,
                 speed_weight=cfg.speed_weight,
                 speed_lag=cfg.speed_lag,
+                labels=chunk_labels(chunks.starts[sl], f.shape[1], model.config.piece_length),
             )
             loss = loss + sequence_terms(
                 cfg, out, p[sl], m[sl], bone_loss, rhythm_loss, floor_loss, envelope_loss
@@ -741,7 +770,6 @@ def train_model(
         if progress:
             print(f"style critic: {fitted:.3f} of the training songs' windows named right")
     val_len = min(cfg.final_schedule()[0] * 4, max((len(d.poses) for d in va), default=0))
-    val_chunks = fixed_chunks(va, val_len) if val_len >= 2 else None
     unset = TrainConfig()  # the estimator's settings left at their defaults need no estimator
     estimator = ("genre_stretch", "genre_prior", "genre_level_free", "genre_fit_from",
                  "genre_fresh_starts")  # fmt: skip
@@ -812,6 +840,8 @@ def train_model(
             if model_config.piece_pace_genre:  # ... and each genre's dances' pace
                 refs = genre_pace_references(poses, masks, genre_of, len(names), pw)
                 model.pace_genre_ref.copy_(torch.from_numpy(refs))
+        tr, va = with_piece_labels(model, tr), with_piece_labels(model, va)
+    val_chunks = fixed_chunks(va, val_len) if val_len >= 2 else None
     model.train()
     levels = level_vector(norm, model_config) if cfg.level_db else None
     bone_loss = BoneLoss(skeleton, norm)
@@ -843,18 +873,20 @@ def train_model(
         losses = []
         for _ in range(steps):
             if streams is not None:  # the rows go on dancing their songs from the last chunk
-                f, p, m, fresh, *g = streams.next(chunk, rng)
+                batch, fresh = streams.next(chunk, rng)
                 start_state = carried_state(model, carried, fresh)
             else:
-                f, p, m, *g = sample_chunks(
+                batch = sample_chunks(
                     tr, cfg.batch_size, cfg.burn_in + chunk, rng, cfg.genre_balance, genre_ids
                 )
-                if cfg.level_db:  # each chunk's music at its own level
-                    f = f + level_shift(len(f), cfg.level_db, levels, rng)
                 start_state = None
+            f, p, m, g = batch.features, batch.poses, batch.mask, batch.genre
+            if streams is None and cfg.level_db:  # each chunk's music at its own level
+                f = f + level_shift(len(f), cfg.level_db, levels, rng)
             if cfg.burn_in and auto:  # the chunk starts from the network's own long rollout
                 start_state = model.run_free(f[:, : cfg.burn_in], cfg.noise)
             f, p, m = f[:, cfg.burn_in :], p[:, cfg.burn_in :], m[:, cfg.burn_in :]
+            after = [(d, s + cfg.burn_in) for d, s in batch.starts]  # where the chunks start now
             final: list | None = [] if streams is not None else None
             phase = int(rng.integers(0, cfg.teacher_frames + free))
             teacher = teacher_pattern(chunk, cfg, auto, phase, free)
@@ -868,16 +900,17 @@ def train_model(
                 speed_weight=cfg.speed_weight,
                 speed_lag=cfg.speed_lag,
                 state=start_state,
-                genre=g[0] if g and model_config.genres else None,
+                genre=g if model_config.genres else None,
                 genre_weight=cfg.genre_weight,
                 final_state=final,
+                labels=chunk_labels(after, chunk, model_config.piece_length),
             )
             carried = final[0] if final else None
             loss = loss + sequence_terms(
                 cfg, out, p, m, bone_loss, rhythm_loss, floor_loss, envelope_loss
             )
             if critic is not None:
-                loss = loss + cfg.style_weight * critic(out, g[0], m)
+                loss = loss + cfg.style_weight * critic(out, g, m)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
@@ -1005,4 +1038,9 @@ def run_training(
         rig=res.rig,
     )
     plot_losses(res.history, loss_plot_path(out), f"{mcfg.arch} on {Path(data_dir).name}")
+    if progress:  # a time limit gives another model than the epochs would: say which it was
+        print(
+            f"trained {res.epochs_run} of {cfg.epochs} epochs in {res.seconds / 60:.1f} minutes, "
+            f"the best at epoch {res.best_epoch} (stopped: {res.stopped})"
+        )
     return out
