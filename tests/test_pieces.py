@@ -332,11 +332,12 @@ def genre_piece_model(
     hold: float = 0.0,
     ramp: float = 0.0,
     start: float = 0.0,
+    release: float = 0.0,
 ) -> DanceModel:
     """A small piece model with the genre prior at ``weight`` (its hold at ``hold``), the song
     prior at ``song`` (``S`` songs), the pace prior at ``pace`` (its genre's reference at
-    ``pace_genre``) and the transition prior at ``next``, its tables and songs drawn at
-    random."""
+    ``pace_genre``) and the transition prior at ``next`` (``release``: letting go of a piece
+    of another genre), its tables and songs drawn at random."""
     torch.manual_seed(0)
     cfg = ModelConfig(arch="lstm-sa", n_features=28, pose_dim=P, hidden=8, lookback=3,
                       context=4, context_means=True, genre_input=G, pieces=6, piece_length=3,
@@ -345,7 +346,7 @@ def genre_piece_model(
                       piece_pace_band=0.1, piece_next=next, piece_pace_genre=pace_genre,
                       piece_pace_genre_tau=10.0, piece_genre_hold=hold, piece_genre_hold_tau=5.0,
                       piece_genre_hold_share=0.8, piece_genre_ramp=ramp,
-                      piece_genre_start=start)  # fmt: skip
+                      piece_genre_start=start, piece_next_release=release)  # fmt: skip
     model = DanceModel(cfg).eval()
     rng = np.random.default_rng(2)
     with torch.no_grad():
@@ -666,6 +667,26 @@ def test_the_transition_prior_raises_the_pieces_that_follow_the_one_being_danced
         ModelConfig(pieces=4, piece_next=-1.0)
 
 
+def test_the_transition_prior_lets_go_of_a_piece_of_another_genre_than_the_one_heard() -> None:
+    model = genre_piece_model(1.0, next=1.5, pace=5.0, pace_genre=1.0, release=0.8)
+    genre_of = model.piece_genre.argmax(1)  # each cluster's genre, by the genre prior's table
+    q = int(torch.nonzero(genre_of == 0)[0])  # a cluster most typical of genre 0, danced
+    piece = torch.full((5,), 2 * q)
+    heard = torch.eye(3)[[0, 1, 1, 1, 1]]  # what the estimator names this frame ...
+    steady = torch.eye(3)[[1, 1, 0, 2, 1]]  # ... and what the steady reading names,
+    steady[4] *= 0.7  # ... in a stream's first seconds, before the reading has filled
+    bias = model._next_bias(piece, heard, steady)
+    row = 1.5 * model.piece_next[q]
+    # its own genre heard: held; another named and read steadily: let go; the reading still
+    # elsewhere, or not yet steady: held
+    for r, held in ((0, True), (1, False), (2, True), (3, True), (4, True)):
+        np.testing.assert_array_equal(bias[r].numpy(), row.numpy() if held else np.zeros(6))
+    with pytest.raises(ValueError, match="piece_next_release needs"):
+        genre_piece_model(1.0, next=1.5, release=0.8)  # no steady reading to agree with
+    with pytest.raises(ValueError, match="piece_next_release must be in 0..1"):
+        genre_piece_model(1.0, next=1.5, pace=5.0, pace_genre=1.0, release=1.5)
+
+
 @pytest.mark.parametrize("temperature", [1.0, 0.5, 0.0])
 def test_the_compiled_step_draws_with_the_priors_as_the_torch_step(temperature) -> None:
     from livedance.features import FeatureConfig
@@ -679,9 +700,11 @@ def test_the_compiled_step_draws_with_the_priors_as_the_torch_step(temperature) 
               (0, 0, 5, 0, 0, 0), (3, 2, 20, 0, 0, 0), (0, 0, 0, 8, 0, 0), (3, 2, 20, 4, 0, 0),
               (0, 0, 5, 0, 1, 0), (3, 2, 20, 4, 1, 0), (0.5, 0, 0, 0, 0, 0),
               (0.5, 0, 0, 0, 0, 10), (3, 2, 20, 4, 1, 10))  # fmt: skip
-    for weight, song, pace, nxt, pg, hold in combos:
+    for weight, song, pace, nxt, pg, hold, release in [(*c, 0) for c in combos] + [
+        (3, 2, 20, 4, 1, 0, 0.8)  # and the transition prior letting go of another genre's piece
+    ]:
         model = genre_piece_model(weight, song=song, pace=pace, next=nxt, pace_genre=pg,
-                                  hold=hold)  # fmt: skip
+                                  hold=hold, release=release)  # fmt: skip
         with torch.no_grad():  # livelier logits than the initial ones, so that the draws vary
             model.head.weight.mul_(5.0)
             if hold:  # leans the genre prior alone does not reach, so that the hold acts
@@ -701,7 +724,10 @@ def test_the_compiled_step_draws_with_the_priors_as_the_torch_step(temperature) 
             np.testing.assert_allclose(st.genre_lean, s["genre_lean"][0].numpy(), rtol=1e-4,
                                        atol=1e-6)  # fmt: skip
             assert np.abs(st.genre_lean).max() > 0.1
-        runs[weight, song, pace, nxt, pg, hold] = out
+        if release:
+            released = out
+        else:
+            runs[weight, song, pace, nxt, pg, hold] = out
     for priors in ((3, 0, 0, 0, 0, 0), (0, 3, 0, 0, 0, 0), (3, 2, 0, 0, 0, 0), (0, 0, 5, 0, 0, 0),
                    (0, 0, 0, 8, 0, 0)):  # fmt: skip
         assert not np.array_equal(runs[0, 0, 0, 0, 0, 0], runs[priors])  # each changes pieces
@@ -711,6 +737,7 @@ def test_the_compiled_step_draws_with_the_priors_as_the_torch_step(temperature) 
         assert not np.array_equal(runs[3, 2, 0, 0, 0, 0], runs[3, 2, 20, 0, 0, 0])
         assert not np.array_equal(runs[3, 2, 20, 0, 0, 0], runs[3, 2, 20, 4, 0, 0])
         assert not np.array_equal(runs[0.5, 0, 0, 0, 0, 0], runs[0.5, 0, 0, 0, 0, 10])  # hold
+        assert not np.array_equal(runs[3, 2, 20, 4, 1, 0], released)  # the release
 
 
 def test_piece_training_learns_the_pieces_and_its_dancer_is_seeded(tmp_path: Path) -> None:
@@ -745,6 +772,31 @@ def test_piece_training_learns_the_pieces_and_its_dancer_is_seeded(tmp_path: Pat
     assert d.fast is not None
     slow, _ = Dancer(load_checkpoint(path), fast=False).generate(seqs[2].features, seed=3)
     np.testing.assert_allclose(slow, a, rtol=1e-4, atol=1e-4)  # the torch step: the same dance
+
+
+@pytest.mark.parametrize(
+    "change", [{}, {"burn_in": 6}, {"carry_chunks": 2}, {"chunk_end": 18, "grow_epochs": 2}]
+)
+def test_piece_training_with_the_labels_cut_from_the_sequences_is_training_without(
+    monkeypatch, change: dict
+) -> None:
+    """The labels each step cuts from its sequences' (``with_piece_labels``) are the ones the
+    model would find itself: the same weights, bit for bit, with the chunks started after a
+    burn-in, carried on from chunk to chunk and growing."""
+    import livedance.train.loop as loop
+
+    seqs = dwm_sequences(4, frames=80)
+    mc = ModelConfig(n_features=28, pose_dim=P, hidden=8, lookback=3, pieces=6, piece_length=4,
+                     piece_fade=10.0)  # fmt: skip
+    cfg = tiny_train(epochs=3, velocity_weight=0.0, speed_weight=0.0, free_frames=0, lr=0.01,
+                     **change)  # fmt: skip
+    cut = train_model(seqs[:2], seqs[2:], mc, cfg, DWM23, progress=False)
+    monkeypatch.setattr(loop, "with_piece_labels", lambda model, data: data)  # found per step
+    found = train_model(seqs[:2], seqs[2:], mc, cfg, DWM23, progress=False)
+    assert cut.history["val"] == found.history["val"]
+    a, b = cut.model.state_dict(), found.model.state_dict()
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
 
 
 def test_piece_training_stores_the_prior_tables_and_the_priors_leave_training_alone(

@@ -131,6 +131,13 @@ class ModelConfig:
     #   0: piece_genre throughout (off). In the live step only, as piece_genre
     piece_genre_start: float = _draw(0.0)  # with piece_genre_ramp: the genre prior's weight at a
     #   stream's first frame
+    piece_next_release: float = _draw(0.0)  # with piece_next, piece_genre and piece_pace_genre,
+    #   0..1: the transition prior lets go of a piece of another genre. At a draw it is off where
+    #   the piece being danced is most typical (its piece_genre row's largest) of another genre
+    #   than the one the music estimator names, while the steady genre reading names that genre
+    #   too and has filled to at least this much of its mass (0.8: 16 s into a stream; a fresh
+    #   stream's reading is not yet steady), so that a stream that hears a new song's genre is
+    #   not held in the old song's chains. 0: off. In the live step only, as piece_genre
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHS:
@@ -210,6 +217,15 @@ class ModelConfig:
             raise ValueError("piece_genre_hold needs the genre prior (piece_genre)")
         if self.piece_next and not self.pieces:
             raise ValueError("piece_next needs a piece head (pieces)")
+        if not 0.0 <= self.piece_next_release <= 1.0:
+            raise ValueError(f"piece_next_release must be in 0..1, not {self.piece_next_release}")
+        if self.piece_next_release and not (
+            self.piece_next and self.piece_genre and self.piece_pace_genre
+        ):
+            raise ValueError(
+                "piece_next_release needs piece_next, piece_genre and piece_pace_genre (the steady "
+                "genre reading)"
+            )
         if self.arch == "cnn" and self.lookback - self.cnn_layers * (self.kernel - 1) < 1:
             raise ValueError(
                 f"lookback {self.lookback} is too short for {self.cnn_layers} convolutions "

@@ -229,6 +229,7 @@ class FastStep:
             _f32(w("song_context")) if cfg.piece_song else np.zeros((0, 0), np.float32)
         )
         self.piece_next_w = float(cfg.piece_next)
+        self.next_release = float(cfg.piece_next_release)  # ... off for another genre's piece
         self.piece_next = (  # (Q, Q): how often each piece follows each
             _f32(w("piece_next")) if cfg.piece_next else np.zeros((0, 0), np.float32)
         )
@@ -373,6 +374,7 @@ class FastStep:
             st.genre_avg,
             self.piece_next,
             self.piece_next_w,
+            self.next_release,
         )
         return out
 

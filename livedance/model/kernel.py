@@ -427,6 +427,7 @@ def run_frames(
     gavg,
     pnext,
     piece_next_w,
+    next_release,
 ):
     """Steps ``frames`` (T, F) through the network, poses into ``out`` (T, P); state in place.
 
@@ -542,6 +543,18 @@ def run_frames(
             if piece_next_w > 0.0 and pst[1] == 0 and pst[0] >= 0:  # the transition prior
                 wn = np.float32(piece_next_w)
                 cur = pst[0] // members
+                if next_release > 0.0:  # off for a piece of another genre than the one heard
+                    named = _first_max(gp, G)
+                    mass = np.float32(0.0)
+                    for g in range(G):
+                        mass += gavg[g]
+                    mass = min(max(mass, np.float32(0.0)), np.float32(1.0))
+                    if (
+                        mass >= np.float32(next_release)
+                        and _first_max(pgenre[cur], G) != named
+                        and _first_max(gavg, G) == named
+                    ):
+                        wn = np.float32(0.0)
                 for i in range(Q):
                     yr[i] += pnext[cur, i] * wn
             _play(yr, Q, members, book, pfade, pjoin, pst, poff, pvel, piece_vel_w, tp,

@@ -452,13 +452,25 @@ class DanceModel(nn.Module):
         table = self.piece_song[:, self.nearest_song(music)].T  # (B, Q)
         return table * torch.tensor(self.config.piece_song, dtype=table.dtype)
 
-    def _next_bias(self, piece: Tensor) -> Tensor:
+    def _next_bias(
+        self, piece: Tensor, genre_p: Tensor | None = None, genre_avg: Tensor | None = None
+    ) -> Tensor:
         """(B, Q) float32: ``piece_next`` times the row of the ``piece_next`` table of the piece
         (cluster) each row dances (``piece`` (B,): its codebook row, -1 before the first draw,
-        which has no prior), as the compiled step."""
-        row = self.piece_next[torch.clamp(piece, min=0) // self.config.piece_members]  # (B, Q)
+        which has no prior); with ``piece_next_release`` nothing where that piece is most
+        typical of another genre than the one the estimator names (``genre_p`` (B, G)) and the
+        steady reading (``genre_avg``, this frame's), filled to that much of its mass, names
+        too; as the compiled step."""
+        cluster = torch.clamp(piece, min=0) // self.config.piece_members  # (B,)
+        row = self.piece_next[cluster]  # (B, Q)
         w = torch.tensor(self.config.piece_next, dtype=row.dtype)
-        return torch.where((piece >= 0).unsqueeze(1), row * w, torch.zeros_like(row))
+        on = piece >= 0
+        if self.config.piece_next_release:
+            named = genre_p.argmax(1)
+            other = self.piece_genre[cluster].argmax(1) != named
+            steady = genre_avg.sum(1).clamp(0.0, 1.0) >= self.config.piece_next_release
+            on = on & ~(other & steady & (genre_avg.argmax(1) == named))
+        return torch.where(on.unsqueeze(1), row * w, torch.zeros_like(row))
 
     def _pace_bias(self, pace: Tensor, genre_avg: Tensor | None = None) -> Tensor:
         """(B, Q) float32: the pace prior at a draw, from the stream's average pace (B,): minus
@@ -515,7 +527,7 @@ class DanceModel(nn.Module):
         if cfg.piece_pace:
             y = y + self._pace_bias(old["pace"], new.get("genre_avg"))
         if cfg.piece_next:
-            y = y + self._next_bias(old["piece"])
+            y = y + self._next_bias(old["piece"], genre_p, new.get("genre_avg"))
         return y
 
     def _joined(self, x: Tensor) -> Tensor:
