@@ -74,6 +74,7 @@ def study(model: str, data: str, seeds: int, parts: tuple[str, ...], log=print) 
     d = load_dancer(model)
     if d.fast is None:
         raise LivedanceError(f"{model}: its architecture has no compiled step to reset parts of")
+    n = len(G.switch_pairs(groups[0]))  # the test chains come first
     out = []
     for seed in range(seeds):
         row = []
@@ -83,7 +84,6 @@ def study(model: str, data: str, seeds: int, parts: tuple[str, ...], log=print) 
                 joints = chain_dance(d, a, b, seed, parts)
                 row.append(G.switch_delay(clf, joints, len(a.features) / fps, b.genre)[0])
         out.append(row)
-        n = len(G.switch_pairs(groups[0]))
         log(f"seed {seed}: " + " ".join(f"{x:3.0f}" for x in row)
             + f"  test {sum(x <= WITHIN_S for x in row[:n])}, "
             f"validation {sum(x <= WITHIN_S for x in row[n:])} within {WITHIN_S:g} s")  # fmt: skip

@@ -324,6 +324,16 @@ def _genre(ctx, gw, gb, gm, gs, out):
 
 
 @_jit_inlined
+def _reading_mass(gavg, n):
+    """The mass of the steady genre reading ``gavg[:n]``, clamped to 0..1 (how far it has
+    filled since a fresh stream), as ``DanceModel._reading_mass``."""
+    mass = np.float32(0.0)
+    for g in range(n):
+        mass += gavg[g]
+    return min(max(mass, np.float32(0.0)), np.float32(1.0))
+
+
+@_jit_inlined
 def _first_max(v, n):
     """The index of the largest of ``v[:n]`` (the first of equals)."""
     best = 0
@@ -511,10 +521,7 @@ def run_frames(
                 named = _first_max(gp, G)  # the genre the music estimator names
                 wg = np.float32(piece_genre_w)
                 if piece_genre_k > 0.0:  # the ramp: from piece_genre_w0 as the reading fills
-                    mass = np.float32(0.0)
-                    for g in range(G):
-                        mass += gavg[g]
-                    mass = min(max(mass, np.float32(0.0)), np.float32(1.0))
+                    mass = _reading_mass(gavg, G)
                     gw0 = np.float32(piece_genre_w0)
                     wg = np.float32(
                         gw0 + (wg - gw0) * np.float32(mass ** np.float32(piece_genre_k))
@@ -545,12 +552,8 @@ def run_frames(
                 cur = pst[0] // members
                 if next_release > 0.0:  # off for a piece of another genre than the one heard
                     named = _first_max(gp, G)
-                    mass = np.float32(0.0)
-                    for g in range(G):
-                        mass += gavg[g]
-                    mass = min(max(mass, np.float32(0.0)), np.float32(1.0))
                     if (
-                        mass >= np.float32(next_release)
+                        _reading_mass(gavg, G) >= np.float32(next_release)
                         and _first_max(pgenre[cur], G) != named
                         and _first_max(gavg, G) == named
                     ):

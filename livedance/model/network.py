@@ -412,11 +412,17 @@ class DanceModel(nn.Module):
         table = self.piece_genre[:, genre_p.argmax(1)].T  # (B, Q)
         w = torch.tensor(cfg.piece_genre, dtype=table.dtype)
         if cfg.piece_genre_ramp:
-            s = genre_avg.sum(1).clamp(0.0, 1.0)  # (B,)
+            s = self._reading_mass(genre_avg)
             w0 = torch.tensor(cfg.piece_genre_start, dtype=table.dtype)
             k = torch.tensor(cfg.piece_genre_ramp, dtype=table.dtype)
             return table * (w0 + (w - w0) * s**k).unsqueeze(1)
         return table * w
+
+    @staticmethod
+    def _reading_mass(genre_avg: Tensor) -> Tensor:
+        """(B,): the mass of the steady genre reading ``genre_avg`` (B, G), clamped to 0..1 (how
+        far it has filled since a fresh stream), as the compiled step."""
+        return genre_avg.sum(1).clamp(0.0, 1.0)
 
     def _hold_bias(self, genre_p: Tensor, lean: Tensor, piece: Tensor) -> Tensor:
         """(B, Q) float32: the genre hold at a draw: ``piece_genre_hold`` times how far the
@@ -468,7 +474,7 @@ class DanceModel(nn.Module):
         if self.config.piece_next_release:
             named = genre_p.argmax(1)
             other = self.piece_genre[cluster].argmax(1) != named
-            steady = genre_avg.sum(1).clamp(0.0, 1.0) >= self.config.piece_next_release
+            steady = self._reading_mass(genre_avg) >= self.config.piece_next_release
             on = on & ~(other & steady & (genre_avg.argmax(1) == named))
         return torch.where(on.unsqueeze(1), row * w, torch.zeros_like(row))
 
