@@ -24,6 +24,15 @@ dances. Four measurements, on the 6 test songs:
    squares fit of the speed over its 1-s average on three harmonics of the features' beat phase
    and the onset strength: the correlation, the most that any beat-locked motion could share
    with that dance.
+5. **Does the bar's phase follow the music?** (stop 35) A waltz's speed repeats once a bar,
+   which three harmonics of the beat phase (measurement 4) cannot draw. For each real dance, at
+   its own strongest repeat (``metrics.peak_per_minute``: 20-40 per minute for the waltzes,
+   10-70 for the others), the phase of its speed and of a music feature (the onset strength,
+   the loudness) over windows of 5 s; how steady their difference is over the song (the phase
+   locking value: 1 locked, near 1/sqrt(windows) for no relation), against the same dance with
+   each other song's music (the control); and whether the songs agree on where in the bar the
+   dancer is when the music is (the resultant length of the songs' mean phase differences: 1
+   the same offset in every song, near 1/sqrt(songs) for none).
 
 About 40 s on two cores.
 """
@@ -55,6 +64,8 @@ RIDGE = 100.0
 DRAWS = 20
 SEEDS = range(5)
 CHUNK = 5  # frames between changes of the pace reference
+LOCK_WINDOW = 125  # frames of each window of measurement 5
+LOCK_FEATURES = ("onset_strength", "log_rms")
 
 
 def ema(x: np.ndarray, tau: float) -> np.ndarray:
@@ -205,6 +216,53 @@ def beat_lock(seq) -> float:
     return float(np.corrcoef(a @ w, y)[0, 1])
 
 
+def repeat_band(genre: str) -> tuple[float, float]:
+    """Per minute: where a dance's strongest repeat is looked for (a waltz's bar, or any)."""
+    return (20.0, 40.0) if genre == "W" else (10.0, 70.0)
+
+
+def window_phasors(x: np.ndarray, per_minute: float, fps: float) -> np.ndarray:
+    """(windows,) complex: ``x``'s Fourier coefficient at ``per_minute`` over each window of
+    ``LOCK_WINDOW`` frames (its mean taken off), on one clock from frame 0."""
+    x = np.asarray(x, np.float64)
+    clock = np.exp(-2j * np.pi * per_minute / 60.0 * np.arange(len(x)) / fps)
+    w = LOCK_WINDOW
+    return np.array(
+        [np.sum((x[a : a + w] - x[a : a + w].mean()) * clock[a : a + w])
+         for a in range(0, len(x) - w + 1, w)]
+    )  # fmt: skip
+
+
+def locking(a: np.ndarray, b: np.ndarray) -> float:
+    """The phase locking value of two series of phasors over their common windows."""
+    n = min(len(a), len(b))
+    return float(abs(np.mean(np.exp(1j * np.angle(a[:n] * np.conj(b[:n]))))))
+
+
+def bar_lock(seqs) -> dict[str, tuple[float, float, int, float]]:
+    """Measurement 5: per music feature, the mean locking value of each dance with its own
+    song's music and with the other songs' (the control), on how many dances the own is the
+    higher, and the resultant length of the songs' mean phase differences."""
+    speed = [metrics.joint_speed(s.poses, s.fps) for s in seqs]
+    repeat = [metrics.peak_per_minute(v, s.fps, *repeat_band(s.genre)) for v, s in zip(speed, seqs)]
+    out = {}
+    for name in LOCK_FEATURES:
+        music = [s.features[: len(s.poses), NAMES.index(name)] for s in seqs]
+        own, other, offsets = [], [], []
+        for i, s in enumerate(seqs):
+            dance = window_phasors(speed[i], repeat[i], s.fps)
+            mine = window_phasors(music[i], repeat[i], s.fps)
+            own.append(locking(dance, mine))
+            n = min(len(dance), len(mine))
+            offsets.append(np.angle(np.mean(np.exp(1j * np.angle(dance[:n] * np.conj(mine[:n]))))))
+            other.append(np.mean([locking(dance, window_phasors(m, repeat[i], s.fps))
+                                  for j, m in enumerate(music) if j != i]))  # fmt: skip
+        own, other = np.array(own), np.array(other)
+        agree = float(abs(np.mean(np.exp(1j * np.array(offsets)))))
+        out[name] = (float(own.mean()), float(other.mean()), int((own > other).sum()), agree)
+    return out
+
+
 def main() -> None:
     model = Path(sys.argv[1]) if len(sys.argv) > 1 else MODEL
     split, test = load_split(str(DATA), "test")
@@ -222,6 +280,13 @@ def main() -> None:
     for label, seqs in (("training", train), ("held-out", list(test) + val)):
         rs = np.array([beat_lock(s) for s in seqs])
         print(f"{label} songs: r median {np.median(rs):.3f}, highest {rs.max():.3f}")
+    seqs = train + list(test) + val
+    print(f"\n5. each real dance's bar against its own song's music (phase locking over "
+          f"{LOCK_WINDOW / seqs[0].fps:g}-s windows, all {len(seqs)} songs)")  # fmt: skip
+    for name, (own, other, wins, agree) in bar_lock(seqs).items():
+        print(f"{name}: own song {own:.3f}, other songs {other:.3f}; own higher on {wins} of "
+              f"{len(seqs)}; the songs' offsets agree {agree:.3f} (none: about "
+              f"{1 / np.sqrt(len(seqs)):.2f})")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -1,0 +1,233 @@
+"""The dance's tempo: how fast the generated waltzes go through their bar, against the real
+dances ("The dance's tempo (stop 35)" in models/README.md).
+
+    .venv/bin/python models/tempo_study.py [CHECKPOINT] [--seeds N]
+
+The real waltzes of the data step at one bar (three beats) every 2 s or so: the mean joint speed
+peaks at 29-30 per minute, the music's bar at about 88 beats per minute. Four measurements on
+the held-out waltzes (the validation and test songs, never trained on), each from the first 10 s
+on:
+
+1. **The bar's frequency**: the strongest peak of the mean joint speed's spectrum between 20 and
+   40 per minute, of the real dance and of the generated dances (the compiled step, as live; the
+   median over the seeds).
+2. **The pieces keep it**: each real held-out waltz rebuilt from the codebook, as a stream plays
+   pieces: at every tenth frame the cluster its own labels name (``DanceModel.piece_labels``),
+   played by ``DanceModel._play`` (the member nearest the pose and its change, joined and faded).
+3. **Where the draws lose it**: every codebook row is a real window of a training dance. Its bar
+   phase (the source dance's speed filtered about its own bar frequency) at the row's first and
+   last frames says where in the bar it starts and ends. At each draw of a generated waltz, the
+   slip is the drawn row's starting phase less the phase where the row danced before ended, in
+   frames of a 51-frame bar: 0 for a row that goes on as its source went on, negative for one
+   that goes back in the bar. A slip of -1 frame a draw (a draw every 10 frames) is a bar 10%
+   slow.
+4. **Music played faster or slower**: the held-out waltzes' features played 0.8 and 1.25 times as
+   fast (``train.augment.stretch_features``); the generated bar frequency against that at 1.
+
+About a minute on two cores with three seeds. Bad input gets one ``livedance: error:`` line and
+exit code 2.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from livedance.cli.main import Parser  # noqa: E402
+from livedance.errors import LivedanceError  # noqa: E402
+from livedance.eval import metrics  # noqa: E402
+from livedance.eval.harness import load_split  # noqa: E402
+from livedance.features import FeatureConfig  # noqa: E402
+from livedance.model.checkpoint import load_checkpoint  # noqa: E402
+from livedance.model.dancer import load_dancer  # noqa: E402
+from livedance.model.pieces import window_starts  # noqa: E402
+from livedance.model.poses import decode_channels, encode_poses  # noqa: E402
+from livedance.train.augment import stretch_features  # noqa: E402
+
+DATA = ROOT.parent / "shared" / "data" / "dwm"
+MODEL = ROOT / "models" / "lstm-sa-sampling-dwm23.pt"
+SKIP = 250  # frames left out at a stream's start (10 s)
+BAR_BAND = (20.0, 40.0)  # per minute: a waltz's bar
+OTHER_BAND = (10.0, 70.0)  # per minute: the strongest repeat of the other genres' dances
+BAR_FRAMES = 51.0  # a waltz's bar in frames (88 beats per minute, three beats)
+FILTER_WIDTH = 0.15  # the phase filter's Gaussian width, a share of the bar frequency
+RATES = (0.8, 1.25)
+
+
+def peak_per_minute(x: np.ndarray, fps: float, band: tuple[float, float] = BAR_BAND) -> float:
+    """The strongest repeat of ``x`` within ``band`` (per minute)."""
+    return metrics.peak_per_minute(x, fps, *band)
+
+
+def bar_phase(poses: np.ndarray, fps: float, band: tuple[float, float]) -> np.ndarray:
+    """(T,) radians: the phase of a dance's mean joint speed about its strongest repeat in
+    ``band`` (a Gaussian filter of ``FILTER_WIDTH`` of it, positive frequencies only)."""
+    sp = metrics.joint_speed(poses, fps)
+    f0 = peak_per_minute(sp, fps, band) / 60.0
+    spec = np.fft.fft(sp - sp.mean())
+    f = np.fft.fftfreq(len(sp), 1.0 / fps)
+    gain = 2.0 * np.exp(-0.5 * ((f - f0) / (FILTER_WIDTH * f0)) ** 2) * (f > 0)
+    return np.angle(np.fft.ifft(spec * gain))
+
+
+def channels(ck, seq) -> tuple[np.ndarray, np.ndarray]:
+    """A sequence's pose channels in the checkpoint's normalised units (T, P) and their mask."""
+    ch, known = encode_poses(seq.poses, seq.mask, seq.root, ck.skeleton)
+    x = ((ch - ck.norm.pose_mean) / ck.norm.pose_std).astype(np.float32)
+    x[~known] = 0.0
+    return x, known
+
+
+def row_sources(ck, train) -> np.ndarray:
+    """(rows, 2) int64: the training sequence and first frame of the real window each codebook
+    row is (the nearest window of ``piece_length + 1`` frames, in the normalised units)."""
+    book = np.asarray(ck.weights["piece_book"], np.float32)
+    rows, width = book.shape[0], book.shape[1]
+    flat = book.reshape(rows, -1)
+    ff = (flat * flat).sum(1)
+    best, dist = np.zeros(rows, np.int64), np.full(rows, np.inf)
+    src = []
+    for i, seq in enumerate(train):
+        x, known = channels(ck, seq)
+        starts = window_starts(known, width - 1)
+        src += [(i, int(t)) for t in starts]
+        w = x[starts[:, None] + np.arange(width)].reshape(len(starts), -1)
+        d = (w * w).sum(1)[:, None] - 2.0 * w @ flat.T + ff[None]
+        j = d.argmin(0)
+        near = d[j, np.arange(rows)]
+        better = near < dist
+        best[better], dist[better] = j[better] + len(src) - len(starts), near[better]
+    return np.asarray(src, np.int64)[best]
+
+
+def rebuilt(ck, model, seq) -> np.ndarray:
+    """Measurement 2: the joints of ``seq``'s real dance played from the codebook's pieces."""
+    import torch
+
+    x, _ = channels(ck, seq)
+    truth = torch.from_numpy(x)[None]
+    with torch.no_grad():
+        labels = model.piece_labels(truth)[0]
+        length = model.config.piece_length
+        state = model.init_state(1)
+        state["prev"] = truth[:, 0]
+        frames = [truth[0, 0]]
+        for t in range(1, len(x) - length):
+            logits = torch.full((1, len(model.piece_book) // model.config.piece_members), -1e9)
+            if int(state["piece_at"][0]) == 0:
+                logits[0, max(int(labels[t]), 0)] = 0.0
+            new = dict(state)
+            frames.append(model._play(logits, state["prev"], state, new, 0.0)[0])
+            state = new
+    y = torch.stack(frames).double().numpy() * ck.norm.pose_std + ck.norm.pose_mean
+    return decode_channels(y.astype(np.float32), ck.skeleton)[0]
+
+
+def danced(dancer, features: np.ndarray, seed: int) -> tuple[np.ndarray, list[int]]:
+    """The joints of a stream from ``features`` and the codebook row of each draw."""
+    dancer.reset(seed)
+    out, drawn = [], []
+    for t in range(len(features)):
+        out.append(dancer.run(features[t : t + 1])[0])
+        if int(dancer.state.piece[1]) == 1:  # a piece began on this frame
+            drawn.append(int(dancer.state.piece[0]))
+    return np.concatenate(out), drawn
+
+
+def slips(drawn: list[int], sources: np.ndarray, phases: list[np.ndarray], waltz: np.ndarray,
+          length: int) -> list[float]:  # fmt: skip
+    """Measurement 3: the phase slip (frames of a waltz's bar) of each draw after the first,
+    between rows of training waltzes."""
+    out = []
+    for a, b in zip(drawn[:-1], drawn[1:]):
+        (sa, ta), (sb, tb) = sources[a], sources[b]
+        if waltz[sa] and waltz[sb]:
+            end = phases[sa][min(ta + length, len(phases[sa]) - 1)]
+            d = np.angle(np.exp(1j * (phases[sb][tb] - end)))
+            out.append(float(d / (2 * np.pi) * BAR_FRAMES))
+    return out
+
+
+def study(model_path: str, data: str, seeds: int, log=print) -> dict:
+    """Every measurement; prints the tables with ``log`` and returns the figures."""
+    ck = load_checkpoint(model_path)
+    if not ck.config.pieces:
+        raise LivedanceError(f"{model_path}: the tempo study reads a piece model's draws")
+    split, test = load_split(data, "test")
+    train = list(split.train)
+    held = [s for s in list(split.val) + list(test) if s.genre == "W"]
+    dancer = load_dancer(model_path)
+    fps, length = dancer.fps, ck.config.piece_length
+    sources = row_sources(ck, train)
+    phases = [bar_phase(s.poses, fps, BAR_BAND if s.genre == "W" else OTHER_BAND) for s in train]
+    waltz = np.array([s.genre == "W" for s in train])
+    names = list(FeatureConfig().names)
+    flat = np.zeros(len(names)), np.ones(len(names))  # raw features: no normalisation
+    rows, slip, stretched = [], [], {r: [] for r in RATES}
+    log(
+        f"1-2. the held-out waltzes' bar (per minute), seeds 0-{seeds - 1} ({Path(model_path).name})"
+    )
+    log("| song | real | rebuilt from its pieces (2) | generated: median (each seed) |")
+    log("|---|---:|---:|---|")
+    for s in held:
+        real = peak_per_minute(metrics.joint_speed(s.poses, fps)[SKIP:], fps)
+        again = peak_per_minute(metrics.joint_speed(rebuilt(ck, ck.model, s), fps)[SKIP:], fps)
+        gen = []
+        for seed in range(seeds):
+            joints, drawn = danced(dancer, s.features, seed)
+            gen.append(peak_per_minute(metrics.joint_speed(joints, fps)[SKIP:], fps))
+            slip += slips(drawn[SKIP // length :], sources, phases, waltz, length)
+        for rate in RATES:
+            f = stretch_features(s.features, rate, names, *flat)
+            at = [peak_per_minute(metrics.joint_speed(dancer.generate(f, seed=q)[0], fps)[SKIP:],
+                                  fps) for q in range(seeds)]  # fmt: skip
+            stretched[rate].append(np.median(at) / np.median(gen))
+        rows.append((real, again, float(np.median(gen))))
+        cells = ", ".join(f"{g:.1f}" for g in gen)
+        log(f"| {s.name} | {real:.1f} | {again:.1f} | {np.median(gen):.1f} ({cells}) |")
+    r = np.array(rows)
+    out = {
+        "real": r[:, 0],
+        "rebuilt_ratio": float(np.median(r[:, 1] / r[:, 0])),
+        "generated_ratio": float(np.median(r[:, 2] / r[:, 0])),
+        "slip": np.array(slip),
+        "stretched": {rate: float(np.median(v)) for rate, v in stretched.items()},
+    }
+    log(f"\nover the real bar: rebuilt {out['rebuilt_ratio']:.3f}, generated "
+        f"{out['generated_ratio']:.3f} (medians over the songs)")  # fmt: skip
+    sl = out["slip"]
+    hist = np.histogram(sl, bins=np.arange(-26, 27, 4))[0]
+    log(f"\n3. the phase slip at {len(sl)} draws between training waltzes' rows: mean "
+        f"{sl.mean():+.2f} frames, median {np.median(sl):+.2f}; within 2 frames "
+        f"{np.mean(np.abs(sl) < 2):.2f}; behind by 2-6 frames {np.mean((sl >= -6) & (sl < -2)):.2f}"
+        f", ahead by 2-6 {np.mean((sl >= 2) & (sl < 6)):.2f}")  # fmt: skip
+    log("   histogram, 4-frame bins from -26: " + " ".join(str(int(h)) for h in hist))
+    log("\n4. the music played faster or slower: the generated bar against that at 1 (median)")
+    for rate, v in out["stretched"].items():
+        log(f"   {rate:g} times as fast: {v:.3f} (a dance that follows: {rate:g})")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = Parser(prog="models/tempo_study.py", description=__doc__.split("\n")[0])
+    p.add_argument("checkpoint", nargs="?", default=str(MODEL))
+    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--data", default=str(DATA))
+    args = p.parse_args(argv)
+    try:
+        if args.seeds < 1:
+            raise LivedanceError(f"--seeds {args.seeds}: give at least 1")
+        study(args.checkpoint, args.data, args.seeds)
+    except (LivedanceError, OSError) as err:
+        print(f"livedance: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

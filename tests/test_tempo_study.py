@@ -1,0 +1,88 @@
+"""models/tempo_study.py and score_ceiling.py's bar lock: the measurements behind the model
+card's "The dance's tempo (stop 35)"."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+from helpers import REPO
+
+from livedance.model import SAMPLING_MODEL
+
+FPS = 25.0
+
+
+def _script(name: str):
+    spec = importlib.util.spec_from_file_location(name, REPO / "models" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_slip_is_zero_where_a_row_goes_on_as_its_source_went_on() -> None:
+    study = _script("tempo_study")
+    bar = study.BAR_FRAMES
+    phase = [2 * np.pi * np.arange(300) / bar, 2 * np.pi * np.arange(300) / bar + 1.0]
+    sources = np.array([[0, 20], [0, 30], [0, 25], [1, 100], [0, 40]])
+    waltz = np.array([True, True])
+    # row 0 then row 1: its source's next window (0 frames); row 1 then row 2: 15 frames back
+    # in a bar of 51; row 2 then row 3: another waltz, 1 radian on; row 3 then a rumba's row
+    slips = study.slips([0, 1, 2], sources, phase, waltz, 10)
+    assert slips == pytest.approx([0.0, -15.0])
+    slips = study.slips([2, 3], sources, phase, waltz, 10)
+    assert slips == pytest.approx([(100 - 35) % bar + bar / (2 * np.pi)], abs=1e-6)  # 14 + 8.1
+    assert study.slips([3, 4], sources, phase, np.array([True, False]), 10) == []
+
+
+def test_the_bar_phase_of_a_steady_dance_runs_at_its_repeat() -> None:
+    study = _script("tempo_study")
+    t = np.arange(1000)
+    x = 0.02 * (1 + 0.5 * np.sin(2 * np.pi * t / 50.0))  # the joints' step: a repeat of 50 frames
+    poses = np.zeros((1000, 23, 3))
+    poses[:, :, 0] = np.cumsum(x)[:, None]
+    ph = np.unwrap(study.bar_phase(poses, FPS, study.BAR_BAND))
+    rate = np.polyfit(t[200:800], ph[200:800], 1)[0]
+    assert rate == pytest.approx(2 * np.pi / 50.0, rel=0.01)
+
+
+def test_a_constant_offset_locks_and_another_tempo_does_not() -> None:
+    ceiling = _script("score_ceiling")
+    t = np.arange(1500) / FPS
+    dance = np.sin(2 * np.pi * 0.5 * t)
+    same = ceiling.window_phasors(np.sin(2 * np.pi * 0.5 * t - 1.3), 30.0, FPS)
+    other = ceiling.window_phasors(np.sin(2 * np.pi * 0.53 * t), 30.0, FPS)
+    mine = ceiling.window_phasors(dance, 30.0, FPS)
+    assert len(mine) == 1500 // ceiling.LOCK_WINDOW
+    assert ceiling.locking(mine, same) == pytest.approx(1.0, abs=1e-9)
+    assert ceiling.locking(mine, other) < 0.5
+
+
+@pytest.mark.skipif(not SAMPLING_MODEL.is_file(), reason="shipped model not present")
+def test_every_piece_is_a_training_window_and_rebuilt_from_them_a_waltz_keeps_its_bar(
+    dwm_dir,
+) -> None:
+    from livedance.eval import metrics
+    from livedance.eval.harness import load_split
+    from livedance.model.checkpoint import load_checkpoint
+
+    study = _script("tempo_study")
+    ck = load_checkpoint(SAMPLING_MODEL)
+    split, test = load_split(str(dwm_dir), "test")
+    train = list(split.train)
+    src = study.row_sources(ck, train)
+    book = np.asarray(ck.weights["piece_book"], np.float32)
+    width = book.shape[1]
+    for row in (0, 1, 777, len(book) - 1):
+        i, start = src[row]
+        x, _ = study.channels(ck, train[i])
+        np.testing.assert_allclose(x[start : start + width], book[row], atol=0.05)
+    waltz = next(s for s in test if s.genre == "W")
+    again = study.rebuilt(ck, ck.model, waltz)
+    assert again.shape[1:] == waltz.poses.shape[1:] and len(again) >= len(waltz.poses) - 10
+    real = metrics.joint_speed(waltz.poses, FPS)[study.SKIP :]
+    got = metrics.joint_speed(again, FPS)[study.SKIP :]
+    assert study.peak_per_minute(got, FPS) == pytest.approx(
+        study.peak_per_minute(real, FPS), rel=0.02
+    )
