@@ -26,7 +26,7 @@ dances. Four measurements, on the 6 test songs:
    with that dance.
 5. **Does the bar's phase follow the music?** (stop 35) A waltz's speed repeats once a bar,
    which three harmonics of the beat phase (measurement 4) cannot draw. For each real dance, at
-   its own strongest repeat (``metrics.peak_per_minute``: 20-40 per minute for the waltzes,
+   its own strongest repeat (``pieces.peak_per_minute``: 20-40 per minute for the waltzes,
    10-70 for the others), the phase of its speed and of a music feature (the onset strength,
    the loudness) over windows of 5 s; how steady their difference is over the song (the phase
    locking value: 1 locked, near 1/sqrt(windows) for no relation), against the same dance with
@@ -50,6 +50,7 @@ sys.path.insert(0, str(ROOT))
 from livedance.eval import metrics  # noqa: E402
 from livedance.eval.harness import load_split  # noqa: E402
 from livedance.features import FeatureConfig  # noqa: E402
+from livedance.model import pieces  # noqa: E402
 from livedance.model.dancer import load_dancer  # noqa: E402
 from livedance.model.sampling import CONTEXT_WARMUP  # noqa: E402
 
@@ -216,11 +217,6 @@ def beat_lock(seq) -> float:
     return float(np.corrcoef(a @ w, y)[0, 1])
 
 
-def repeat_band(genre: str) -> tuple[float, float]:
-    """Per minute: where a dance's strongest repeat is looked for (a waltz's bar, or any)."""
-    return (20.0, 40.0) if genre == "W" else (10.0, 70.0)
-
-
 def window_phasors(x: np.ndarray, per_minute: float, fps: float) -> np.ndarray:
     """(windows,) complex: ``x``'s Fourier coefficient at ``per_minute`` over each window of
     ``LOCK_WINDOW`` frames (its mean taken off), on one clock from frame 0."""
@@ -244,7 +240,12 @@ def bar_lock(seqs) -> dict[str, tuple[float, float, int, float]]:
     song's music and with the other songs' (the control), on how many dances the own is the
     higher, and the resultant length of the songs' mean phase differences."""
     speed = [metrics.joint_speed(s.poses, s.fps) for s in seqs]
-    repeat = [metrics.peak_per_minute(v, s.fps, *repeat_band(s.genre)) for v, s in zip(speed, seqs)]
+    repeat = [
+        pieces.peak_per_minute(
+            v, s.fps, *(pieces.WALTZ_BAR if s.genre == "W" else pieces.ANY_REPEAT)
+        )
+        for v, s in zip(speed, seqs)
+    ]
     out = {}
     for name in LOCK_FEATURES:
         music = [s.features[: len(s.poses), NAMES.index(name)] for s in seqs]

@@ -43,36 +43,29 @@ from livedance.errors import LivedanceError  # noqa: E402
 from livedance.eval import metrics  # noqa: E402
 from livedance.eval.harness import load_split  # noqa: E402
 from livedance.features import FeatureConfig  # noqa: E402
+from livedance.model import pieces  # noqa: E402
 from livedance.model.checkpoint import load_checkpoint  # noqa: E402
 from livedance.model.dancer import load_dancer  # noqa: E402
-from livedance.model.pieces import window_starts  # noqa: E402
+from livedance.model.pieces import ANY_REPEAT, WALTZ_BAR, window_starts  # noqa: E402
 from livedance.model.poses import decode_channels, encode_poses  # noqa: E402
 from livedance.train.augment import stretch_features  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data" / "dwm"
 MODEL = ROOT / "models" / "lstm-sa-sampling-dwm23.pt"
 SKIP = 250  # frames left out at a stream's start (10 s)
-BAR_BAND = (20.0, 40.0)  # per minute: a waltz's bar
-OTHER_BAND = (10.0, 70.0)  # per minute: the strongest repeat of the other genres' dances
 BAR_FRAMES = 51.0  # a waltz's bar in frames (88 beats per minute, three beats)
-FILTER_WIDTH = 0.15  # the phase filter's Gaussian width, a share of the bar frequency
 RATES = (0.8, 1.25)
 
 
-def peak_per_minute(x: np.ndarray, fps: float, band: tuple[float, float] = BAR_BAND) -> float:
+def peak_per_minute(x: np.ndarray, fps: float, band: tuple[float, float] = WALTZ_BAR) -> float:
     """The strongest repeat of ``x`` within ``band`` (per minute)."""
-    return metrics.peak_per_minute(x, fps, *band)
+    return pieces.peak_per_minute(x, fps, *band)
 
 
 def bar_phase(poses: np.ndarray, fps: float, band: tuple[float, float]) -> np.ndarray:
     """(T,) radians: the phase of a dance's mean joint speed about its strongest repeat in
-    ``band`` (a Gaussian filter of ``FILTER_WIDTH`` of it, positive frequencies only)."""
-    sp = metrics.joint_speed(poses, fps)
-    f0 = peak_per_minute(sp, fps, band) / 60.0
-    spec = np.fft.fft(sp - sp.mean())
-    f = np.fft.fftfreq(len(sp), 1.0 / fps)
-    gain = 2.0 * np.exp(-0.5 * ((f - f0) / (FILTER_WIDTH * f0)) ** 2) * (f > 0)
-    return np.angle(np.fft.ifft(spec * gain))
+    ``band`` (``pieces.repeat_phase``)."""
+    return pieces.repeat_phase(metrics.joint_speed(poses, fps), fps, band)
 
 
 def channels(ck, seq) -> tuple[np.ndarray, np.ndarray]:
@@ -164,7 +157,7 @@ def study(model_path: str, data: str, seeds: int, log=print) -> dict:
     dancer = load_dancer(model_path)
     fps, length = dancer.fps, ck.config.piece_length
     sources = row_sources(ck, train)
-    phases = [bar_phase(s.poses, fps, BAR_BAND if s.genre == "W" else OTHER_BAND) for s in train]
+    phases = [bar_phase(s.poses, fps, WALTZ_BAR if s.genre == "W" else ANY_REPEAT) for s in train]
     waltz = np.array([s.genre == "W" for s in train])
     names = list(FeatureConfig().names)
     flat = np.zeros(len(names)), np.ones(len(names))  # raw features: no normalisation

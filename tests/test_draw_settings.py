@@ -97,7 +97,9 @@ def test_every_draw_setting_is_danced_alike_by_both_steps(tmp_path) -> None:
     spec = importlib.util.spec_from_file_location("draw_settings", SCRIPT)
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)
-    assert set(new) | {"piece_song"} == set(DRAW_SETTINGS)  # every one but the song prior
+    # every one but the song prior and the phase prior, off in the shipped model (the phase
+    # prior's settings: tests/test_phase_prior.py, the two steps alike)
+    assert set(new) | {"piece_song", "piece_phase", "piece_phase_member"} == set(DRAW_SETTINGS)
     on = {k: v for k, v in new.items() if k not in DRAW_PRIORS or getattr(base.config, k) > 0}
     assert set(on) == set(new)  # the shipped model has every one of these priors on
     out = tmp_path / "all.pt"

@@ -282,14 +282,3 @@ def test_rank_agreement(score, label, rho: float, tau: float, acc: float) -> Non
     assert metrics.spearman(s, lab) == pytest.approx(rho, nan_ok=True)
     assert metrics.kendall_tau(s, lab) == pytest.approx(tau, nan_ok=True)
     assert metrics.pairwise_accuracy(s, lab) == pytest.approx(acc)
-
-
-def test_peak_per_minute_finds_the_strongest_repeat_within_its_band() -> None:
-    t = np.arange(1500) / FPS
-    x = np.sin(2 * np.pi * 29.4 / 60 * t) + 3.0 * np.sin(2 * np.pi * 90.0 / 60 * t) + 5.0
-    assert metrics.peak_per_minute(x, FPS, 20, 40) == pytest.approx(29.4, abs=0.1)
-    assert metrics.peak_per_minute(x, FPS, 10, 120) == pytest.approx(90.0, abs=0.1)
-    with pytest.raises(ValueError, match="low < high"):
-        metrics.peak_per_minute(x, FPS, 40, 20)
-    with pytest.raises(ValueError, match="no frequency"):
-        metrics.peak_per_minute(x[:4], FPS, 20.0, 20.5, pad=1)

@@ -333,11 +333,14 @@ def genre_piece_model(
     ramp: float = 0.0,
     start: float = 0.0,
     release: float = 0.0,
+    phase: float = 0.0,
+    phase_member: float = 0.0,
 ) -> DanceModel:
     """A small piece model with the genre prior at ``weight`` (its hold at ``hold``), the song
     prior at ``song`` (``S`` songs), the pace prior at ``pace`` (its genre's reference at
     ``pace_genre``) and the transition prior at ``next`` (``release``: letting go of a piece
-    of another genre), its tables and songs drawn at random."""
+    of another genre) and the phase prior at ``phase`` (``phase_member`` in the member's
+    choice), its tables and songs drawn at random."""
     torch.manual_seed(0)
     cfg = ModelConfig(arch="lstm-sa", n_features=28, pose_dim=P, hidden=8, lookback=3,
                       context=4, context_means=True, genre_input=G, pieces=6, piece_length=3,
@@ -346,7 +349,8 @@ def genre_piece_model(
                       piece_pace_band=0.1, piece_next=next, piece_pace_genre=pace_genre,
                       piece_pace_genre_tau=10.0, piece_genre_hold=hold, piece_genre_hold_tau=5.0,
                       piece_genre_hold_share=0.8, piece_genre_ramp=ramp,
-                      piece_genre_start=start, piece_next_release=release)  # fmt: skip
+                      piece_genre_start=start, piece_next_release=release,
+                      piece_phase=phase, piece_phase_member=phase_member)  # fmt: skip
     model = DanceModel(cfg).eval()
     rng = np.random.default_rng(2)
     with torch.no_grad():
@@ -372,6 +376,10 @@ def genre_piece_model(
         if next:
             ahead = 4.0 * np.roll(np.eye(6), 1, axis=1)  # each piece is followed by the next
             model.piece_next.copy_(torch.from_numpy(rng.normal(size=(6, 6)) + ahead))
+        if phase:  # each row starts and ends at a phase of its bar
+            a, b = rng.uniform(-np.pi, np.pi, size=(2, 12))
+            table = np.stack([np.cos(a), np.sin(a), np.cos(b), np.sin(b)], 1)
+            model.piece_phase.copy_(torch.from_numpy(table.astype(np.float32)))
     return model
 
 
@@ -818,14 +826,15 @@ def test_piece_training_stores_the_prior_tables_and_the_priors_leave_training_al
                          piece_length=4, piece_fade=10.0, context=4, context_means=True,
                          genre_input=2, piece_genre=weight, piece_song=song,
                          piece_pace=song, piece_next=song,
-                         piece_pace_genre=song / 3, piece_genre_hold=song * 4)  # fmt: skip
+                         piece_pace_genre=song / 3, piece_genre_hold=song * 4,
+                         piece_phase=song * 10, piece_phase_member=song * 20)  # fmt: skip
         torch.manual_seed(0)
         runs[song] = train_model(seqs[:3], seqs[3:], mc, tiny_train(epochs=3, **off), DWM23,
                                  progress=False)  # fmt: skip
     a, b = runs[0.0].model.state_dict(), runs[1.5].model.state_dict()
     assert set(b) - set(a) == {"piece_genre", "piece_song", "song_context", "piece_speed",
                                "pace_weights", "pace_ref", "piece_next",
-                               "pace_genre_ref", "genre_lean_ref"}  # fmt: skip
+                               "pace_genre_ref", "genre_lean_ref", "piece_phase"}  # fmt: skip
     for k in a:  # the priors act in the live step only: training gives the same weights
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
     other = {k: getattr(mc, k) * 0.5 or 0.5 for k in DRAW_SETTINGS}  # every draw setting

@@ -42,7 +42,7 @@ def test_the_bar_phase_of_a_steady_dance_runs_at_its_repeat() -> None:
     x = 0.02 * (1 + 0.5 * np.sin(2 * np.pi * t / 50.0))  # the joints' step: a repeat of 50 frames
     poses = np.zeros((1000, 23, 3))
     poses[:, :, 0] = np.cumsum(x)[:, None]
-    ph = np.unwrap(study.bar_phase(poses, FPS, study.BAR_BAND))
+    ph = np.unwrap(study.bar_phase(poses, FPS, study.WALTZ_BAR))
     rate = np.polyfit(t[200:800], ph[200:800], 1)[0]
     assert rate == pytest.approx(2 * np.pi / 50.0, rel=0.01)
 

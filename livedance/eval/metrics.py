@@ -177,24 +177,6 @@ def gaussian_smooth(x: np.ndarray, sigma: float) -> np.ndarray:
     return np.convolve(padded, kernel, mode="valid")
 
 
-def peak_per_minute(x: np.ndarray, fps: float, low: float, high: float, pad: int = 32) -> float:
-    """The frequency, per minute, of the strongest peak of the spectrum of ``x`` (a signal at
-    ``fps``, its mean taken off, Hann-windowed, zero-padded ``pad`` times for a fine grid) within
-    ``low`` .. ``high`` per minute: how often a dance's speed repeats (a waltz's bar: 29-30)."""
-    x = np.asarray(x, dtype=np.float64)
-    if len(x) < 2 or not 0 <= low < high:
-        raise ValueError(
-            f"need two samples or more and 0 <= low < high, not {len(x)}, {low}, {high}"
-        )
-    n = len(x) * pad
-    spec = np.abs(np.fft.rfft((x - x.mean()) * np.hanning(len(x)), n))
-    f = np.fft.rfftfreq(n, 1.0 / fps) * 60.0
-    inside = (f > low) & (f < high)
-    if not inside.any():
-        raise ValueError(f"no frequency within {low}..{high} per minute at {fps} fps")
-    return float(f[inside][np.argmax(spec[inside])])
-
-
 def local_minima(x: np.ndarray) -> np.ndarray:
     """Indices of strict local minima of a 1D signal (lower than both neighbours).
 

@@ -138,6 +138,16 @@ class ModelConfig:
     #   too and has filled to at least this much of its mass (0.8: 16 s into a stream; a fresh
     #   stream's reading is not yet steady), so that a stream that hears a new song's genre is
     #   not held in the old song's chains. 0: off. In the live step only, as piece_genre
+    piece_phase: float = _prior(0.0)  # with pieces, > 0: a phase prior that keeps the bar. Each
+    #   codebook row is a real window of a training dance, and its bar phase there at its first
+    #   and last frames (the dance's pace about its strongest repeat, pieces.piece_phases) is
+    #   stored (the piece_phase buffer, set by training). At a draw each piece is lowered by this
+    #   times how far its nearest member starts from where the row danced before ended (1 - cos
+    #   of the phase difference), so that the next piece goes on in the bar, not back. Without
+    #   it the generated waltzes go through their bar at 0.906x the real rate (models/README.md
+    #   "The dance's tempo"). In the live step only, as piece_genre
+    piece_phase_member: float = _draw(0.0)  # with piece_phase, >= 0: the member danced is chosen
+    #   with that phase difference too, this times it beside the distance from the pose
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHS:
@@ -182,12 +192,14 @@ class ModelConfig:
             or not (self.piece_genre_hold_tau >= 1)
             or not (0.0 <= self.piece_genre_hold_share <= 1.0)
             or min(self.piece_genre_ramp, self.piece_genre_start) < 0
+            or min(self.piece_phase, self.piece_phase_member) < 0
             or not (self.piece_temperature > 0)
         ):
             raise ValueError(
                 "pieces, piece_fade, piece_match, piece_velocity, piece_genre, piece_song, "
                 "piece_songs, piece_pace, piece_pace_band, piece_next, piece_genre_hold, "
-                "piece_genre_ramp and piece_genre_start must not be negative, piece_length, "
+                "piece_genre_ramp, piece_genre_start, piece_phase and piece_phase_member must not be "
+                "negative, piece_length, "
                 "piece_pace_tau, piece_pace_genre_tau and "
                 "piece_genre_hold_tau must be at least 1, piece_pace_genre and "
                 "piece_genre_hold_share in 0..1, and piece_temperature above 0"
@@ -226,6 +238,10 @@ class ModelConfig:
                 "piece_next_release needs piece_next, piece_genre and piece_pace_genre (the steady "
                 "genre reading)"
             )
+        if self.piece_phase and not self.pieces:
+            raise ValueError("piece_phase needs a piece head (pieces)")
+        if self.piece_phase_member and not self.piece_phase:
+            raise ValueError("piece_phase_member needs the phase prior (piece_phase)")
         if self.arch == "cnn" and self.lookback - self.cnn_layers * (self.kernel - 1) < 1:
             raise ValueError(
                 f"lookback {self.lookback} is too short for {self.cnn_layers} convolutions "

@@ -85,6 +85,8 @@ def weight_shapes(cfg: ModelConfig) -> dict[str, tuple[int, ...]]:
             shapes["genre_lean_ref"] = (cfg.genre_input,)
         if cfg.piece_next:
             shapes.update(piece_next=(cfg.pieces, cfg.pieces))
+        if cfg.piece_phase:
+            shapes.update(piece_phase=(cfg.pieces * cfg.piece_members, 4))
     if cfg.genres:
         shapes.update({"genre_head.weight": (cfg.genres, H), "genre_head.bias": (cfg.genres,)})
     return shapes
@@ -233,6 +235,11 @@ class FastStep:
         self.piece_next = (  # (Q, Q): how often each piece follows each
             _f32(w("piece_next")) if cfg.piece_next else np.zeros((0, 0), np.float32)
         )
+        self.piece_phase_w = float(cfg.piece_phase)
+        self.piece_phase_m = float(cfg.piece_phase_member)  # ... in the member's choice too
+        self.piece_phase = (  # (rows, 4): where in its dance's bar each row starts and ends
+            _f32(w("piece_phase")) if cfg.piece_phase else np.zeros((0, 4), np.float32)
+        )
         pace = bool(cfg.piece_pace)
         self.piece_pace_w = float(cfg.piece_pace)
         self.pace_band = float(cfg.piece_pace_band)
@@ -375,6 +382,9 @@ class FastStep:
             self.piece_next,
             self.piece_next_w,
             self.next_release,
+            self.piece_phase,
+            self.piece_phase_w,
+            self.piece_phase_m,
         )
         return out
 

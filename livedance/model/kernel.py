@@ -166,15 +166,24 @@ def _sample(yr, K, P, temperature, key, frame, prev, change, zs, rho):
         prev[j] = prev[j] + yr[mu0 + j] + t32 * np.exp(ls) * z
 
 
+@_jit_inlined
+def _phase_cost(pphase, row, last):
+    """The phase prior's cost of codebook ``row`` after row ``last`` (``pieces.phase_costs``):
+    1 - cos of how far ``row`` starts in its dance's bar from where ``last`` ended."""
+    return np.float32(1.0) - (pphase[row, 0] * pphase[last, 2] + pphase[row, 1] * pphase[last, 3])
+
+
 @_jit
-def _play(yr, Q, M, book, pfade, pjoin, pst, poff, pvel, wv, temperature, match, u, prev):
+def _play(yr, Q, M, book, pfade, pjoin, pst, poff, pvel, wv, temperature, match, u, prev, pphase,
+          wm):  # fmt: skip
     """prev = the next frame of the piece being danced, as ``DanceModel._play``: at a piece's
     start one is drawn from the logits ``yr[:Q]`` with the uniform ``u`` (``pieces.draw_piece``)
     and the join offset ``poff`` from ``prev`` is set (on the channels ``pjoin`` keeps); with
     ``match`` the logits are lowered by the continuity prior first; of the ``M`` members of the
     drawn cluster the one that starts nearest ``prev`` is danced (and with ``wv`` > 0 whose first
-    change is nearest the last change ``pvel``, kept here); ``pst`` (2,) is [codebook row, frame
-    of it]."""
+    change is nearest the last change ``pvel``, kept here; with ``wm`` > 0 that goes on in the
+    bar, ``wm`` times the phase prior's cost from the ``pphase`` table); ``pst`` (2,) is
+    [codebook row, frame of it]."""
     at = pst[1]
     if at == 0:
         if match > 0.0:  # the continuity prior, as DanceModel._play
@@ -202,6 +211,8 @@ def _play(yr, Q, M, book, pfade, pjoin, pst, poff, pvel, wv, temperature, match,
                         dv = pvel[j] - (book[k * M + m, 1, j] - book[k * M + m, 0, j])
                         c += np.float32(wv) * dv * dv
                     acc += c * pjoin[j]
+                if wm > 0.0 and pst[0] >= 0:
+                    acc += np.float32(wm) * _phase_cost(pphase, k * M + m, pst[0])
                 if acc < best:
                     best, row = acc, k * M + m
             k = row
@@ -438,6 +449,9 @@ def run_frames(
     pnext,
     piece_next_w,
     next_release,
+    pphase,
+    piece_phase_w,
+    piece_phase_m,
 ):
     """Steps ``frames`` (T, F) through the network, poses into ``out`` (T, P); state in place.
 
@@ -560,8 +574,15 @@ def run_frames(
                         wn = np.float32(0.0)
                 for i in range(Q):
                     yr[i] += pnext[cur, i] * wn
+            if piece_phase_w > 0.0 and pst[1] == 0 and pst[0] >= 0:  # the phase prior
+                wp = np.float32(piece_phase_w)
+                for i in range(Q):
+                    least = _phase_cost(pphase, i * members, pst[0])
+                    for m in range(1, members):
+                        least = min(least, _phase_cost(pphase, i * members + m, pst[0]))
+                    yr[i] -= wp * least
             _play(yr, Q, members, book, pfade, pjoin, pst, poff, pvel, piece_vel_w, tp,
-                  piece_match, u, prev)  # fmt: skip
+                  piece_match, u, prev, pphase, piece_phase_m)  # fmt: skip
             if hold_w > 0.0:  # the lean of the pieces danced, with this frame's piece
                 cq = pst[0] // members
                 la = np.float32(lean_a)

@@ -224,6 +224,8 @@ class DanceModel(nn.Module):
                     self.register_buffer("song_context", torch.zeros(S, C))
                 if cfg.piece_next:  # how often each piece follows each (set by training)
                     self.register_buffer("piece_next", torch.zeros(cfg.pieces, cfg.pieces))
+                if cfg.piece_phase:  # where in its dance's bar each row starts and ends (training)
+                    self.register_buffer("piece_phase", torch.zeros(rows, 4))
                 if cfg.piece_pace:  # each piece's pace, what a pace is measured with, the data's
                     self.register_buffer("piece_speed", torch.zeros(cfg.pieces))
                     self.register_buffer("pace_weights", torch.zeros(3, cfg.pose_dim))
@@ -365,13 +367,15 @@ class DanceModel(nn.Module):
         new: State,
         temperature: float = 1.0,
         u: float | None = None,
+        live: bool = False,
     ) -> Tensor:
         """The next frame (B, P) of the piece each row dances, into ``new`` (piece state and
         ``prev``). A row at the start of a piece draws one from ``logits`` (B, Q): with ``u`` (one
         stream: the frame's uniform of ``sampling.Draws``) exactly as the compiled step draws,
         else from torch's generator, at ``temperature`` times the model's ``piece_temperature``;
         temperature 0 takes the likeliest. With ``piece_match`` the logits are lowered by the
-        continuity prior first. See ``livedance.pieces``.
+        continuity prior first. ``live`` (the live step, not training): the member is chosen with
+        the phase prior's cost too (``piece_phase_member``). See ``livedance.pieces``.
         """
         cfg = self.config
         at, book = old["piece_at"], self.piece_book
@@ -394,7 +398,11 @@ class DanceModel(nn.Module):
             if cfg.piece_velocity:  # ... and whose first change is nearest the dance's last
                 dv = old["piece_vel"].unsqueeze(1) - (book[rows, 1] - book[rows, 0])
                 cost = cost + cfg.piece_velocity * dv * dv
-            drawn = rows.gather(1, self._joined(cost).sum(2).argmin(1, keepdim=True))[:, 0]
+            total = self._joined(cost).sum(2)
+            if live and cfg.piece_phase_member:  # ... and that goes on in the bar
+                phase = self._phase_cost(old["piece"]).gather(1, rows)
+                total = total + phase * torch.tensor(cfg.piece_phase_member, dtype=total.dtype)
+            drawn = rows.gather(1, total.argmin(1, keepdim=True))[:, 0]
         piece = torch.where(start, drawn, old["piece"])
         off = torch.where(start.unsqueeze(1), self._joined(prev - book[piece, 0]), old["piece_off"])
         frame = book[piece, at + 1] + off * self.piece_fade[at].unsqueeze(1)
@@ -522,7 +530,7 @@ class DanceModel(nn.Module):
         the dance has drifted from that genre's pieces), the song prior (of the
         nearest-sounding training song), the pace prior (against long fast or slow runs; its
         genre's reference from the steady reading of ``new``, this frame's) and the transition
-        prior (as the dances go on)."""
+        prior (as the dances go on), then the phase prior (on in the bar)."""
         cfg = self.config
         if cfg.piece_genre:
             y = y + self._genre_bias(genre_p, new.get("genre_avg"))
@@ -534,7 +542,20 @@ class DanceModel(nn.Module):
             y = y + self._pace_bias(old["pace"], new.get("genre_avg"))
         if cfg.piece_next:
             y = y + self._next_bias(old["piece"], genre_p, new.get("genre_avg"))
+        if cfg.piece_phase:
+            y = y - self._phase_cost(old["piece"]).reshape(len(y), -1, cfg.piece_members).amin(
+                2
+            ) * torch.tensor(cfg.piece_phase, dtype=y.dtype)
         return y
+
+    def _phase_cost(self, piece: Tensor) -> Tensor:
+        """(B, rows) float32: the phase prior's cost of each codebook row after the row each
+        stream dances (``piece`` (B,), -1 before the first draw: no cost): ``pieces.phase_costs``,
+        as the compiled step."""
+        t = self.piece_phase
+        last = t[torch.clamp(piece, min=0)]  # (B, 4)
+        cost = 1.0 - (t[:, 0].unsqueeze(0) * last[:, 2:3] + t[:, 1].unsqueeze(0) * last[:, 3:4])
+        return torch.where((piece >= 0).unsqueeze(1), cost, torch.zeros_like(cost))
 
     def _joined(self, x: Tensor) -> Tensor:
         """``x`` (..., P) on the channels a join offsets only (``piece_join``; with a linear fade
@@ -751,7 +772,7 @@ class DanceModel(nn.Module):
                 state["genre_avg"] = self._genre_avg(old["genre_avg"], genre_p)
             if bool((old["piece_at"] == 0).any()):  # a draw: the priors (live only) on the logits
                 y = self._priors(y, music, genre_p, old, state)
-            y = self._play(y, prev, old, state, temperature, u)
+            y = self._play(y, prev, old, state, temperature, u, live=True)
             if self.config.piece_pace:
                 state["pace"] = self._pace(old["pace"], state["piece_vel"], state["prev"])
             if self.config.piece_genre_hold:

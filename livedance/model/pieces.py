@@ -86,12 +86,15 @@ def fit_pieces(
     iterations: int = 15,
     init_sample: int = 8000,
     members: int = 1,
-) -> np.ndarray:
+    return_index: bool = False,
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """The codebook: ``count`` clusters of ``members`` real windows each, (count * members,
     length + 1, P) float32, cluster by cluster; see the module docstring. A cluster's first
     member is its medoid, the others are windows of the cluster chosen farthest apart by their
     first frame (so that a draw finds one that starts near the pose); a cluster of fewer windows
-    repeats its medoid. Deterministic for a seed (one BLAS thread gives the same floats)."""
+    repeats its medoid. Deterministic for a seed (one BLAS thread gives the same floats). With
+    ``return_index``, also (count * members,) int64: each row's window among ``piece_windows``'s
+    (``window_sources`` says where it lies)."""
     X3 = piece_windows(poses, masks, length)
     N = len(X3)
     if N < count:
@@ -133,7 +136,88 @@ def fit_pieces(
             pick.append(int(inside[i]))
             near = np.minimum(near, ((first - first[i]) ** 2).sum(1))
         chosen.extend(pick)
-    return np.ascontiguousarray(X3[np.array(chosen)], dtype=np.float32)
+    book = np.ascontiguousarray(X3[np.array(chosen)], dtype=np.float32)
+    return (book, np.array(chosen, np.int64)) if return_index else book
+
+
+def window_sources(masks: list[np.ndarray], length: int) -> np.ndarray:
+    """(N, 2) int64: the sequence and first frame of each window of ``piece_windows`` (the same
+    order)."""
+    out = [np.zeros((0, 2), np.int64)]
+    for i, m in enumerate(masks):
+        starts = window_starts(m, length)
+        out.append(np.stack([np.full(len(starts), i, np.int64), starts], axis=1))
+    return np.concatenate(out)
+
+
+WALTZ_BAR = (20.0, 40.0)  # per minute: where a waltz's bar is looked for (the data's: 29-30)
+ANY_REPEAT = (10.0, 70.0)  # per minute: where the other dances' strongest repeat is looked for
+PHASE_WIDTH = 0.15  # the phase filter's Gaussian width, a share of the repeat's frequency
+
+
+def peak_per_minute(x: np.ndarray, fps: float, low: float, high: float, pad: int = 32) -> float:
+    """The frequency, per minute, of the strongest peak of the spectrum of ``x`` (a signal at
+    ``fps``, its mean taken off, Hann-windowed, zero-padded ``pad`` times for a fine grid) within
+    ``low`` .. ``high`` per minute: how often a dance's speed repeats (a waltz's bar: 29-30)."""
+    x = np.asarray(x, dtype=np.float64)
+    if len(x) < 2 or not 0 <= low < high:
+        raise ValueError(
+            f"need two samples or more and 0 <= low < high, not {len(x)}, {low}, {high}"
+        )
+    n = len(x) * pad
+    spec = np.abs(np.fft.rfft((x - x.mean()) * np.hanning(len(x)), n))
+    f = np.fft.rfftfreq(n, 1.0 / fps) * 60.0
+    inside = (f > low) & (f < high)
+    if not inside.any():
+        raise ValueError(f"no frequency within {low}..{high} per minute at {fps} fps")
+    return float(f[inside][np.argmax(spec[inside])])
+
+
+def repeat_phase(x: np.ndarray, fps: float, band: tuple[float, float]) -> np.ndarray:
+    """(T,) float64 radians: the phase of a signal (a dance's speed) about its strongest repeat
+    in ``band`` (per minute): its spectrum through a Gaussian of ``PHASE_WIDTH`` of that
+    frequency, positive frequencies only (the analytic signal of that band)."""
+    x = np.asarray(x, dtype=np.float64)
+    f0 = peak_per_minute(x, fps, *band) / 60.0
+    spec = np.fft.fft(x - x.mean())
+    f = np.fft.fftfreq(len(x), 1.0 / fps)
+    gain = 2.0 * np.exp(-0.5 * ((f - f0) / (PHASE_WIDTH * f0)) ** 2) * (f > 0)
+    return np.angle(np.fft.ifft(spec * gain))
+
+
+def piece_phases(
+    index: np.ndarray, poses: list[np.ndarray], masks: list[np.ndarray], waltz: list[bool],
+    weights: np.ndarray, fps: float, length: int,
+) -> np.ndarray:  # fmt: skip
+    """(rows, 4) float32: where in its dance's bar each codebook row starts and ends, as unit
+    vectors (cos and sin of the phase at the row's first frame, then at its last), for the phase
+    prior (``ModelConfig.piece_phase``). ``index`` is ``fit_pieces``'s (each row's window); the
+    phase is ``repeat_phase`` of the dance's pace (``pace_speed`` of the normalised ``poses``,
+    frames not fully known at the dance's mean) about its bar (``WALTZ_BAR``) for a waltz
+    (``waltz[i]``), about its strongest repeat otherwise (``ANY_REPEAT``). Giving only the
+    waltzes' rows a phase (no cost from or to the others) kept the tempo less and switched less
+    (models/README.md "The dance's tempo")."""
+    src = window_sources(masks, length)[np.asarray(index, np.int64)]
+    phases = []
+    for p, m, w in zip(poses, masks, waltz):
+        p = np.asarray(p, np.float32)
+        known = np.asarray(m, bool).all(axis=1)
+        both = np.r_[False, known[1:] & known[:-1]]
+        pace = np.zeros(len(p), np.float64)
+        pace[1:] = pace_speed(np.diff(p, axis=0), p[1:], weights)
+        pace[~both] = pace[both].mean() if both.any() else 0.0
+        phases.append(repeat_phase(pace, fps, WALTZ_BAR if w else ANY_REPEAT))
+    start = np.array([phases[i][t] for i, t in src])
+    end = np.array([phases[i][t + length] for i, t in src])
+    return np.stack([np.cos(start), np.sin(start), np.cos(end), np.sin(end)], 1).astype(np.float32)
+
+
+def phase_costs(table: np.ndarray, last: int) -> np.ndarray:
+    """(rows,) float32: the phase prior's cost of each row after row ``last`` (``piece_phases``'s
+    ``table``): 1 - cos of how far the row starts in its dance's bar from where ``last`` ended (in
+    the compiled step's order of sums)."""
+    t = np.asarray(table, np.float32)
+    return np.float32(1.0) - (t[:, 0] * t[last, 2] + t[:, 1] * t[last, 3])
 
 
 def draw_piece(logits: np.ndarray, temperature: float, u: float) -> int:
@@ -347,10 +431,15 @@ __all__ = [
     "pace_weights",
     "pace_speed",
     "pace_targets",
+    "peak_per_minute",
+    "phase_costs",
     "piece_genres",
+    "piece_phases",
     "piece_speeds",
     "piece_transitions",
     "piece_windows",
+    "repeat_phase",
     "window_pieces",
+    "window_sources",
     "window_starts",
 ]

@@ -63,6 +63,7 @@ from livedance.model.pieces import (
     pace_reference,
     pace_weights,
     piece_genres,
+    piece_phases,
     piece_speeds,
     piece_transitions,
     window_pieces,
@@ -803,13 +804,14 @@ def train_model(
     if model_config.pieces:  # the codebook of motion pieces, from the train songs only
         _check_piece_training(cfg, model_config)
         poses, masks = [d.poses.numpy() for d in tr], [d.mask.numpy() for d in tr]
-        book = fit_pieces(
+        book, index = fit_pieces(
             poses,
             masks,
             model_config.pieces,
             model_config.piece_length,
             seed=cfg.seed,
             members=model_config.piece_members,
+            return_index=True,
         )
         with torch.no_grad():
             model.piece_book.copy_(torch.from_numpy(book))
@@ -840,6 +842,12 @@ def train_model(
             if model_config.piece_pace_genre:  # ... and each genre's dances' pace
                 refs = genre_pace_references(poses, masks, genre_of, len(names), pw)
                 model.pace_genre_ref.copy_(torch.from_numpy(refs))
+            if model_config.piece_phase:  # where in its dance's bar each row starts and ends
+                waltz = [names[g] == "W" for g in genre_of]  # the data's waltzes' genre
+                pw = pace_weights(pose_channel_names(skeleton), norm.pose_mean, norm.pose_std)
+                L, fps = model_config.piece_length, train[0].fps
+                table = piece_phases(index, poses, masks, waltz, pw, fps, L)
+                model.piece_phase.copy_(torch.from_numpy(table))
         tr, va = with_piece_labels(model, tr), with_piece_labels(model, va)
     val_chunks = fixed_chunks(va, val_len) if val_len >= 2 else None
     model.train()
