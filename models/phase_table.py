@@ -30,8 +30,12 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "models"))
+
+from draw_settings import parse_settings  # noqa: E402
 
 from livedance.atomic import atomic_path, check_writable_dir  # noqa: E402
+from livedance.cli.main import Parser  # noqa: E402
 from livedance.errors import CheckpointError, ConfigError, LivedanceError  # noqa: E402
 from livedance.model.checkpoint import _torch_load, load_checkpoint  # noqa: E402
 from livedance.model.pieces import fit_pieces, pace_weights, piece_phases  # noqa: E402
@@ -42,26 +46,23 @@ KEYS = ("piece_phase", "piece_phase_member")
 
 
 def parse_weights(items: list[str]) -> dict[str, float]:
-    """``KEY=VALUE`` items of ``KEYS`` -> {key: value}; ConfigError naming the item otherwise,
-    or where piece_phase is not above 0."""
-    out: dict[str, float] = {}
-    for item in items:
-        key, eq, value = item.partition("=")
-        if not eq or key not in KEYS:
-            raise ConfigError(f"{item!r} is not KEY=VALUE with KEY one of {', '.join(KEYS)}")
-        try:
-            out[key] = float(value)
-        except ValueError:
-            raise ConfigError(f"{item!r}: {value!r} is not a number") from None
+    """``KEY=VALUE`` items of ``KEYS`` -> {key: value} (``draw_settings.parse_settings``);
+    ConfigError naming the item otherwise, or where piece_phase is not above 0."""
+    out = parse_settings(items)
+    other = [k for k in out if k not in KEYS]
+    if other:
+        raise ConfigError(f"{', '.join(other)}: only {', '.join(KEYS)} here (models/draw_settings.py "
+                          "sets the others)")  # fmt: skip
     if not out.get("piece_phase", 0.0) > 0:
         raise ConfigError("give piece_phase=W with W above 0 (the prior's weight)")
     return out
 
 
-def build_table(ck, raw: dict, data: str | Path) -> np.ndarray:
-    """The phase prior's table of checkpoint ``ck`` (``raw``: its stored dict), as ``livedance
-    train`` builds it from the training songs it names; CheckpointError if the codebook fitted
-    again is not the stored one."""
+def build_table(ck, raw: dict, data: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """The phase prior's tables of checkpoint ``ck`` (``raw``: its stored dict), as ``livedance
+    train`` builds them from the training songs it names: each row's place in its bar
+    (``piece_phase``) and which genres have a clear bar (``phase_genres``); CheckpointError if
+    the codebook fitted again is not the stored one."""
     from livedance.eval.harness import load_split
     from livedance.train.loop import grounded, prepare
 
@@ -86,7 +87,9 @@ def build_table(ck, raw: dict, data: str | Path) -> np.ndarray:
         raise CheckpointError(f"{ck.path}: its codebook is not the one its training songs give")
     pw = pace_weights(pose_channel_names(ck.skeleton), ck.norm.pose_mean, ck.norm.pose_std)
     waltz = [d.genre == "W" for d in tr]
-    return piece_phases(index, poses, masks, waltz, pw, train[0].fps, cfg.piece_length)
+    table = piece_phases(index, poses, masks, waltz, pw, train[0].fps, cfg.piece_length)
+    bars = np.array([g == "W" for g in sorted({d.genre for d in tr})], np.float32)
+    return table, bars
 
 
 def with_phase_table(base: str | Path, out: str | Path, weights: dict[str, float],
@@ -102,11 +105,12 @@ def with_phase_table(base: str | Path, out: str | Path, weights: dict[str, float
     except ValueError as err:
         raise ConfigError(f"{', '.join(f'{k}={v:g}' for k, v in weights.items())}: {err}") from None
     raw = _torch_load(Path(base))
-    table = build_table(ck, raw, data)
+    table, bars = build_table(ck, raw, data)
     import torch
 
     raw["model_args"] = {**raw["model_args"], **weights}
     raw["state_dict"]["piece_phase"] = torch.from_numpy(table)
+    raw["state_dict"]["phase_genres"] = torch.from_numpy(bars)
     with atomic_path(out) as tmp:
         torch.save(raw, tmp)
     load_checkpoint(out, reader="numpy")  # it reads back as a checkpoint
@@ -114,26 +118,19 @@ def with_phase_table(base: str | Path, out: str | Path, weights: dict[str, float
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else list(argv)
-    data = DATA
-    if "--data" in args:
-        i = args.index("--data")
-        if i + 1 >= len(args):
-            print("livedance: error: --data needs a directory", file=sys.stderr)
-            return 2
-        data = Path(args[i + 1])
-        del args[i : i + 2]
-    if len(args) < 3:
-        print("livedance: error: give BASE, OUT and piece_phase=W (usage: models/phase_table.py "
-              "BASE OUT piece_phase=W [piece_phase_member=M] [--data DIR])", file=sys.stderr)  # fmt: skip
-        return 2
+    p = Parser(prog="models/phase_table.py", description=__doc__.split("\n")[0])
+    p.add_argument("base")
+    p.add_argument("out")
+    p.add_argument("weights", nargs="+", help="piece_phase=W [piece_phase_member=M]")
+    p.add_argument("--data", default=str(DATA))
+    args = p.parse_args(argv)
     try:
-        weights = parse_weights(args[2:])
-        path = with_phase_table(args[0], args[1], weights, data)
+        weights = parse_weights(args.weights)
+        path = with_phase_table(args.base, args.out, weights, args.data)
     except (LivedanceError, OSError) as err:
         print(f"livedance: error: {err}", file=sys.stderr)
         return 2
-    print(f"{args[0]} -> {path} ({', '.join(f'{k} {v:g}' for k, v in weights.items())})")
+    print(f"{args.base} -> {path} ({', '.join(f'{k} {v:g}' for k, v in weights.items())})")
     return 0
 
 

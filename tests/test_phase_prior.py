@@ -91,29 +91,32 @@ def test_the_cost_is_how_far_a_row_starts_from_where_the_last_ended() -> None:
     starts = ends + np.array([0.0, np.pi / 2, np.pi, -np.pi / 2])
     table = np.stack([np.cos(starts), np.sin(starts), np.cos(ends), np.sin(ends)], 1)
     np.testing.assert_allclose(phase_costs(table, 0), [0.0, 1.0, 2.0, 1.0], atol=1e-6)
-    model = genre_piece_model(0.0, phase=2.0)
+    model = genre_piece_model(0.0, pace=5.0, pace_genre=1.0, phase=2.0)
     table = model.piece_phase.numpy()
-    got = model._phase_cost(torch.tensor([5, -1, 0])).numpy()
+    reading = torch.tensor([[0.1, 0.5, 0.2], [0.1, 0.5, 0.2], [0.0, 0.1, 0.6], [0.5, 0.1, 0.2]])
+    got = model._phase_cost(torch.tensor([5, -1, 0, 5]), reading).numpy()
     np.testing.assert_array_equal(got[0], phase_costs(table, 5))
     np.testing.assert_array_equal(got[1], np.zeros(12))  # before the first draw: no prior
     np.testing.assert_array_equal(got[2], phase_costs(table, 0))
+    np.testing.assert_array_equal(got[3], np.zeros(12))  # a genre without a bar is read
 
 
 def test_the_phase_prior_lowers_each_piece_by_its_nearest_members_cost() -> None:
-    model = genre_piece_model(0.0, phase=3.0)
-    off = genre_piece_model(0.0)
+    model = genre_piece_model(0.0, pace=5.0, pace_genre=1.0, phase=3.0)
+    off = genre_piece_model(0.0, pace=5.0, pace_genre=1.0)
     state = model.init_state(2)
     state["piece"] = torch.tensor([7, -1])
+    new = dict(state, genre_avg=torch.tensor([[0.1, 0.2, 0.6], [0.1, 0.2, 0.6]]))
     y = torch.randn(2, 6)
     music, genre_p = torch.zeros(2, 1), torch.full((2, 3), 1 / 3)
-    got = model._priors(y, music, genre_p, state, dict(state)) - off._priors(
-        y, music, genre_p, state, dict(state)
-    )
+    got = model._priors(y, music, genre_p, state, new) - off._priors(y, music, genre_p, state, new)
     cost = phase_costs(model.piece_phase.numpy(), 7).reshape(6, 2).min(1)
     np.testing.assert_allclose(got[0].numpy(), -3.0 * cost, rtol=1e-6, atol=1e-6)
     np.testing.assert_array_equal(got[1].numpy(), np.zeros(6))
     with pytest.raises(ValueError, match="piece_phase needs"):
         ModelConfig(piece_phase=1.0)
+    with pytest.raises(ValueError, match="piece_phase needs"):
+        ModelConfig(pieces=4, piece_phase=1.0)  # no steady genre reading to gate it
     with pytest.raises(ValueError, match="piece_phase_member needs"):
         ModelConfig(pieces=4, piece_phase_member=1.0)
     with pytest.raises(ValueError, match="must not be"):
@@ -124,8 +127,9 @@ def test_the_phase_prior_lowers_each_piece_by_its_nearest_members_cost() -> None
 def test_the_compiled_step_keeps_the_bar_as_the_torch_step(temperature) -> None:
     feats = np.random.default_rng(1).normal(size=(90, 28)).astype(np.float32)
     outs = {}
-    for phase, member in ((0.0, 0.0), (4.0, 0.0), (4.0, 30.0)):
-        model = genre_piece_model(2.0, next=1.5, phase=phase, phase_member=member)
+    for phase, member in ((0.0, 0.0), (4.0, 0.0), (4.0, 1000.0)):
+        model = genre_piece_model(2.0, next=1.5, pace=5.0, pace_genre=1.0, phase=phase,
+                                  phase_member=member)  # fmt: skip
         with torch.no_grad():  # livelier logits than the initial ones, so that the draws vary
             model.head.weight.mul_(5.0)
         out, st, ref, s = both_steps(model, feats, temperature)
@@ -133,7 +137,7 @@ def test_the_compiled_step_keeps_the_bar_as_the_torch_step(temperature) -> None:
         assert int(st.piece[0]) == int(s["piece"][0])
         outs[phase, member] = out
     assert not np.array_equal(outs[0.0, 0.0], outs[4.0, 0.0])  # the prior changes the pieces
-    assert not np.array_equal(outs[4.0, 0.0], outs[4.0, 30.0])  # ... and the members
+    assert not np.array_equal(outs[4.0, 0.0], outs[4.0, 1000.0])  # ... and the members
 
 
 def test_the_phase_prior_acts_in_the_live_step_only() -> None:
@@ -142,7 +146,7 @@ def test_the_phase_prior_acts_in_the_live_step_only() -> None:
     target = torch.randn(2, 12, P)
     runs = []
     for phase, member in ((0.0, 0.0), (5.0, 50.0)):
-        model = genre_piece_model(1.0, phase=phase, phase_member=member)
+        model = genre_piece_model(1.0, pace=5.0, pace_genre=1.0, phase=phase, phase_member=member)
         labels = model.piece_labels(target)
         runs.append(model(x, target, labels=labels))
     assert torch.equal(runs[0][0], runs[1][0]) and torch.equal(runs[0][1], runs[1][1])
@@ -164,10 +168,12 @@ def test_training_builds_the_table() -> None:
 
     seqs = dwm_sequences(4, frames=80)
     mc = ModelConfig(n_features=28, pose_dim=P, hidden=8, lookback=3, pieces=6, piece_length=4,
-                     piece_fade=10.0, piece_members=2, piece_phase=2.0)  # fmt: skip
+                     piece_fade=10.0, piece_members=2, context=4, context_means=True,
+                     genre_input=1, piece_pace=1.0, piece_pace_genre=1.0, piece_phase=2.0)  # fmt: skip
     cfg = tiny_train(epochs=1, velocity_weight=0.0, speed_weight=0.0, free_frames=0)
-    table = train_model(seqs[:2], seqs[2:], mc, cfg, DWM23, progress=False).model.piece_phase
-    table = table.numpy()
+    model = train_model(seqs[:2], seqs[2:], mc, cfg, DWM23, progress=False).model
+    assert model.phase_genres.tolist() == [1.0]  # the data's one genre, the waltz, has a bar
+    table = model.piece_phase.numpy()
     assert table.shape == (12, 4)
     np.testing.assert_allclose(np.hypot(table[:, 0], table[:, 1]), 1.0, atol=1e-6)
     np.testing.assert_allclose(np.hypot(table[:, 2], table[:, 3]), 1.0, atol=1e-6)

@@ -380,6 +380,7 @@ def genre_piece_model(
             a, b = rng.uniform(-np.pi, np.pi, size=(2, 12))
             table = np.stack([np.cos(a), np.sin(a), np.cos(b), np.sin(b)], 1)
             model.piece_phase.copy_(torch.from_numpy(table.astype(np.float32)))
+            model.phase_genres.copy_(torch.tensor([0.0, 1.0, 1.0]))  # genre 0 without a bar
     return model
 
 
@@ -834,7 +835,8 @@ def test_piece_training_stores_the_prior_tables_and_the_priors_leave_training_al
     a, b = runs[0.0].model.state_dict(), runs[1.5].model.state_dict()
     assert set(b) - set(a) == {"piece_genre", "piece_song", "song_context", "piece_speed",
                                "pace_weights", "pace_ref", "piece_next",
-                               "pace_genre_ref", "genre_lean_ref", "piece_phase"}  # fmt: skip
+                               "pace_genre_ref", "genre_lean_ref", "piece_phase",
+                               "phase_genres"}  # fmt: skip
     for k in a:  # the priors act in the live step only: training gives the same weights
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
     other = {k: getattr(mc, k) * 0.5 or 0.5 for k in DRAW_SETTINGS}  # every draw setting

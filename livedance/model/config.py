@@ -138,14 +138,16 @@ class ModelConfig:
     #   too and has filled to at least this much of its mass (0.8: 16 s into a stream; a fresh
     #   stream's reading is not yet steady), so that a stream that hears a new song's genre is
     #   not held in the old song's chains. 0: off. In the live step only, as piece_genre
-    piece_phase: float = _prior(0.0)  # with pieces, > 0: a phase prior that keeps the bar. Each
-    #   codebook row is a real window of a training dance, and its bar phase there at its first
-    #   and last frames (the dance's pace about its strongest repeat, pieces.piece_phases) is
-    #   stored (the piece_phase buffer, set by training). At a draw each piece is lowered by this
-    #   times how far its nearest member starts from where the row danced before ended (1 - cos
-    #   of the phase difference), so that the next piece goes on in the bar, not back. Without
-    #   it the generated waltzes go through their bar at 0.906x the real rate (models/README.md
-    #   "The dance's tempo"). In the live step only, as piece_genre
+    piece_phase: float = _prior(0.0)  # with pieces and piece_pace_genre, > 0: a phase prior that
+    #   keeps the bar. Each codebook row is a real window of a training dance, and its bar phase
+    #   there at its first and last frames (the dance's pace about its strongest repeat,
+    #   pieces.piece_phases) is stored (the piece_phase buffer, set by training). At a draw each
+    #   piece is lowered by this times how far its nearest member starts from where the row
+    #   danced before ended (1 - cos of the phase difference), so that the next piece goes on in
+    #   the bar, not back; while the steady genre reading names a genre whose dances have a clear
+    #   bar (the phase_genres buffer, set by training: the waltz), not otherwise. Without it the
+    #   generated waltzes go through their bar at 0.906x the real rate (models/README.md "The
+    #   dance's tempo"). In the live step only, as piece_genre
     piece_phase_member: float = _draw(0.0)  # with piece_phase, >= 0: the member danced is chosen
     #   with that phase difference too, this times it beside the distance from the pose
 
@@ -238,8 +240,11 @@ class ModelConfig:
                 "piece_next_release needs piece_next, piece_genre and piece_pace_genre (the steady "
                 "genre reading)"
             )
-        if self.piece_phase and not self.pieces:
-            raise ValueError("piece_phase needs a piece head (pieces)")
+        if self.piece_phase and not (self.pieces and self.piece_pace_genre):
+            raise ValueError(
+                "piece_phase needs a piece head (pieces) and the steady genre reading "
+                "(piece_pace_genre)"
+            )
         if self.piece_phase_member and not self.piece_phase:
             raise ValueError("piece_phase_member needs the phase prior (piece_phase)")
         if self.arch == "cnn" and self.lookback - self.cnn_layers * (self.kernel - 1) < 1:

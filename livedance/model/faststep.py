@@ -87,6 +87,7 @@ def weight_shapes(cfg: ModelConfig) -> dict[str, tuple[int, ...]]:
             shapes.update(piece_next=(cfg.pieces, cfg.pieces))
         if cfg.piece_phase:
             shapes.update(piece_phase=(cfg.pieces * cfg.piece_members, 4))
+            shapes.update(phase_genres=(cfg.genre_input,))
     if cfg.genres:
         shapes.update({"genre_head.weight": (cfg.genres, H), "genre_head.bias": (cfg.genres,)})
     return shapes
@@ -240,6 +241,9 @@ class FastStep:
         self.piece_phase = (  # (rows, 4): where in its dance's bar each row starts and ends
             _f32(w("piece_phase")) if cfg.piece_phase else np.zeros((0, 4), np.float32)
         )
+        self.phase_genres = (  # (G,): 1 for a genre whose dances have a clear bar
+            _f32(w("phase_genres")) if cfg.piece_phase else np.zeros(0, np.float32)
+        )
         pace = bool(cfg.piece_pace)
         self.piece_pace_w = float(cfg.piece_pace)
         self.pace_band = float(cfg.piece_pace_band)
@@ -385,6 +389,7 @@ class FastStep:
             self.piece_phase,
             self.piece_phase_w,
             self.piece_phase_m,
+            self.phase_genres,
         )
         return out
 

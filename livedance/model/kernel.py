@@ -452,6 +452,7 @@ def run_frames(
     pphase,
     piece_phase_w,
     piece_phase_m,
+    pgenres,
 ):
     """Steps ``frames`` (T, F) through the network, poses into ``out`` (T, P); state in place.
 
@@ -574,7 +575,14 @@ def run_frames(
                         wn = np.float32(0.0)
                 for i in range(Q):
                     yr[i] += pnext[cur, i] * wn
-            if piece_phase_w > 0.0 and pst[1] == 0 and pst[0] >= 0:  # the phase prior
+            wm = np.float32(0.0)  # the phase prior, while the reading names a genre with a bar
+            if (
+                piece_phase_w > 0.0
+                and pst[1] == 0
+                and pst[0] >= 0
+                and pgenres[_first_max(gavg, G)] > 0
+            ):
+                wm = np.float32(piece_phase_m)
                 wp = np.float32(piece_phase_w)
                 for i in range(Q):
                     least = _phase_cost(pphase, i * members, pst[0])
@@ -582,7 +590,7 @@ def run_frames(
                         least = min(least, _phase_cost(pphase, i * members + m, pst[0]))
                     yr[i] -= wp * least
             _play(yr, Q, members, book, pfade, pjoin, pst, poff, pvel, piece_vel_w, tp,
-                  piece_match, u, prev, pphase, piece_phase_m)  # fmt: skip
+                  piece_match, u, prev, pphase, wm)  # fmt: skip
             if hold_w > 0.0:  # the lean of the pieces danced, with this frame's piece
                 cq = pst[0] // members
                 la = np.float32(lean_a)

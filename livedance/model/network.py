@@ -224,8 +224,9 @@ class DanceModel(nn.Module):
                     self.register_buffer("song_context", torch.zeros(S, C))
                 if cfg.piece_next:  # how often each piece follows each (set by training)
                     self.register_buffer("piece_next", torch.zeros(cfg.pieces, cfg.pieces))
-                if cfg.piece_phase:  # where in its dance's bar each row starts and ends (training)
-                    self.register_buffer("piece_phase", torch.zeros(rows, 4))
+                if cfg.piece_phase:  # where in its dance's bar each row starts and ends, and
+                    self.register_buffer("piece_phase", torch.zeros(rows, 4))  # ... which genres'
+                    self.register_buffer("phase_genres", torch.zeros(cfg.genre_input))  # bars
                 if cfg.piece_pace:  # each piece's pace, what a pace is measured with, the data's
                     self.register_buffer("piece_speed", torch.zeros(cfg.pieces))
                     self.register_buffer("pace_weights", torch.zeros(3, cfg.pose_dim))
@@ -400,7 +401,7 @@ class DanceModel(nn.Module):
                 cost = cost + cfg.piece_velocity * dv * dv
             total = self._joined(cost).sum(2)
             if live and cfg.piece_phase_member:  # ... and that goes on in the bar
-                phase = self._phase_cost(old["piece"]).gather(1, rows)
+                phase = self._phase_cost(old["piece"], new["genre_avg"]).gather(1, rows)
                 total = total + phase * torch.tensor(cfg.piece_phase_member, dtype=total.dtype)
             drawn = rows.gather(1, total.argmin(1, keepdim=True))[:, 0]
         piece = torch.where(start, drawn, old["piece"])
@@ -542,20 +543,22 @@ class DanceModel(nn.Module):
             y = y + self._pace_bias(old["pace"], new.get("genre_avg"))
         if cfg.piece_next:
             y = y + self._next_bias(old["piece"], genre_p, new.get("genre_avg"))
-        if cfg.piece_phase:
-            y = y - self._phase_cost(old["piece"]).reshape(len(y), -1, cfg.piece_members).amin(
-                2
-            ) * torch.tensor(cfg.piece_phase, dtype=y.dtype)
+        if cfg.piece_phase:  # each piece lowered by its nearest member's cost
+            cost = self._phase_cost(old["piece"], new["genre_avg"])
+            least = cost.reshape(len(y), -1, cfg.piece_members).amin(2)
+            y = y - least * torch.tensor(cfg.piece_phase, dtype=y.dtype)
         return y
 
-    def _phase_cost(self, piece: Tensor) -> Tensor:
+    def _phase_cost(self, piece: Tensor, genre_avg: Tensor) -> Tensor:
         """(B, rows) float32: the phase prior's cost of each codebook row after the row each
-        stream dances (``piece`` (B,), -1 before the first draw: no cost): ``pieces.phase_costs``,
-        as the compiled step."""
+        stream dances (``piece`` (B,); ``pieces.phase_costs``), where the steady genre reading
+        ``genre_avg`` (B, G) names a genre with a bar (``phase_genres``); no cost elsewhere, nor
+        before the first draw (``piece`` -1); as the compiled step."""
         t = self.piece_phase
         last = t[torch.clamp(piece, min=0)]  # (B, 4)
         cost = 1.0 - (t[:, 0].unsqueeze(0) * last[:, 2:3] + t[:, 1].unsqueeze(0) * last[:, 3:4])
-        return torch.where((piece >= 0).unsqueeze(1), cost, torch.zeros_like(cost))
+        on = (piece >= 0) & (self.phase_genres[genre_avg.argmax(1)] > 0)
+        return torch.where(on.unsqueeze(1), cost, torch.zeros_like(cost))
 
     def _joined(self, x: Tensor) -> Tensor:
         """``x`` (..., P) on the channels a join offsets only (``piece_join``; with a linear fade

@@ -848,6 +848,8 @@ def train_model(
                 L, fps = model_config.piece_length, train[0].fps
                 table = piece_phases(index, poses, masks, waltz, pw, fps, L)
                 model.piece_phase.copy_(torch.from_numpy(table))
+                bars = [float(g == "W") for g in names]  # ... and which genres have a clear bar
+                model.phase_genres.copy_(torch.tensor(bars))
         tr, va = with_piece_labels(model, tr), with_piece_labels(model, va)
     val_chunks = fixed_chunks(va, val_len) if val_len >= 2 else None
     model.train()
