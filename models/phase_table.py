@@ -38,8 +38,7 @@ from livedance.atomic import atomic_path, check_writable_dir  # noqa: E402
 from livedance.cli.main import Parser  # noqa: E402
 from livedance.errors import CheckpointError, ConfigError, LivedanceError  # noqa: E402
 from livedance.model.checkpoint import _torch_load, load_checkpoint  # noqa: E402
-from livedance.model.pieces import fit_pieces, pace_weights, piece_phases  # noqa: E402
-from livedance.model.poses import pose_channel_names  # noqa: E402
+from livedance.model.pieces import fit_pieces  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data" / "dwm"
 KEYS = ("piece_phase", "piece_phase_member")
@@ -58,16 +57,15 @@ def parse_weights(items: list[str]) -> dict[str, float]:
     return out
 
 
-def build_table(ck, raw: dict, data: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """The phase prior's tables of checkpoint ``ck`` (``raw``: its stored dict), as ``livedance
-    train`` builds them from the training songs it names: each row's place in its bar
-    (``piece_phase``) and which genres have a clear bar (``phase_genres``); CheckpointError if
+def build_table(ck, data: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """The phase prior's tables of checkpoint ``ck`` (``train.loop.phase_tables``), built as
+    ``livedance train`` builds them from the training songs its record names; CheckpointError if
     the codebook fitted again is not the stored one."""
     from livedance.eval.harness import load_split
-    from livedance.train.loop import grounded, prepare
+    from livedance.train.loop import grounded, phase_tables, prepare
 
-    record = raw.get("training") or {}
-    tc, names = record.get("train_config") or {}, (record.get("sequences") or {}).get("train")
+    tc = ck.training.get("train_config") or {}
+    names = (ck.training.get("sequences") or {}).get("train")
     if not names or "seed" not in tc:
         raise CheckpointError(f"{ck.path}: no training record to build the table from")
     split, _ = load_split(str(data), "test")
@@ -85,11 +83,7 @@ def build_table(ck, raw: dict, data: str | Path) -> tuple[np.ndarray, np.ndarray
                              members=cfg.piece_members, return_index=True)  # fmt: skip
     if not np.array_equal(book, ck.weights["piece_book"]):
         raise CheckpointError(f"{ck.path}: its codebook is not the one its training songs give")
-    pw = pace_weights(pose_channel_names(ck.skeleton), ck.norm.pose_mean, ck.norm.pose_std)
-    waltz = [d.genre == "W" for d in tr]
-    table = piece_phases(index, poses, masks, waltz, pw, train[0].fps, cfg.piece_length)
-    bars = np.array([g == "W" for g in sorted({d.genre for d in tr})], np.float32)
-    return table, bars
+    return phase_tables(tr, index, ck.skeleton, ck.norm, train[0].fps, cfg.piece_length)
 
 
 def with_phase_table(base: str | Path, out: str | Path, weights: dict[str, float],
@@ -105,7 +99,7 @@ def with_phase_table(base: str | Path, out: str | Path, weights: dict[str, float
     except ValueError as err:
         raise ConfigError(f"{', '.join(f'{k}={v:g}' for k, v in weights.items())}: {err}") from None
     raw = _torch_load(Path(base))
-    table, bars = build_table(ck, raw, data)
+    table, bars = build_table(ck, data)
     import torch
 
     raw["model_args"] = {**raw["model_args"], **weights}

@@ -229,10 +229,16 @@ def window_phasors(x: np.ndarray, per_minute: float, fps: float) -> np.ndarray:
     )  # fmt: skip
 
 
+def mean_difference(a: np.ndarray, b: np.ndarray) -> complex:
+    """The mean unit phasor of the phase differences of two series of phasors over their common
+    windows: its length is their phase locking value, its angle their mean offset."""
+    n = min(len(a), len(b))
+    return complex(np.mean(np.exp(1j * np.angle(a[:n] * np.conj(b[:n])))))
+
+
 def locking(a: np.ndarray, b: np.ndarray) -> float:
     """The phase locking value of two series of phasors over their common windows."""
-    n = min(len(a), len(b))
-    return float(abs(np.mean(np.exp(1j * np.angle(a[:n] * np.conj(b[:n]))))))
+    return abs(mean_difference(a, b))
 
 
 def bar_lock(seqs) -> dict[str, tuple[float, float, int, float]]:
@@ -252,10 +258,9 @@ def bar_lock(seqs) -> dict[str, tuple[float, float, int, float]]:
         own, other, offsets = [], [], []
         for i, s in enumerate(seqs):
             dance = window_phasors(speed[i], repeat[i], s.fps)
-            mine = window_phasors(music[i], repeat[i], s.fps)
-            own.append(locking(dance, mine))
-            n = min(len(dance), len(mine))
-            offsets.append(np.angle(np.mean(np.exp(1j * np.angle(dance[:n] * np.conj(mine[:n]))))))
+            z = mean_difference(dance, window_phasors(music[i], repeat[i], s.fps))
+            own.append(abs(z))
+            offsets.append(np.angle(z))
             other.append(np.mean([locking(dance, window_phasors(m, repeat[i], s.fps))
                                   for j, m in enumerate(music) if j != i]))  # fmt: skip
         own, other = np.array(own), np.array(other)

@@ -735,6 +735,25 @@ def _check_piece_training(cfg: TrainConfig, model_config: ModelConfig) -> None:
         )
 
 
+WALTZ = "W"  # the data's waltzes' genre: the one whose dances have a clear bar
+
+
+def phase_tables(
+    tr: list[Prepared], index: np.ndarray, skeleton: Skeleton, norm: Normalisation, fps: float,
+    L: int,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The phase prior's tables (``ModelConfig.piece_phase``) of a codebook fitted on the
+    prepared training dances ``tr`` (``index``: ``fit_pieces``'s, each row's window; ``L`` its
+    piece length): where in its dance's bar each row starts and ends (``pieces.piece_phases``)
+    and, per genre in sorted order, 1 for the waltz, whose dances have a clear bar. Training
+    builds them, and models/phase_table.py for a checkpoint trained without them."""
+    poses, masks = [d.poses.numpy() for d in tr], [d.mask.numpy() for d in tr]
+    pw = pace_weights(pose_channel_names(skeleton), norm.pose_mean, norm.pose_std)
+    table = piece_phases(index, poses, masks, [d.genre == WALTZ for d in tr], pw, fps, L)
+    bars = np.array([g == WALTZ for g in sorted({d.genre for d in tr})], np.float32)
+    return table, bars
+
+
 def train_model(
     train: list,
     val: list,
@@ -843,13 +862,11 @@ def train_model(
                 refs = genre_pace_references(poses, masks, genre_of, len(names), pw)
                 model.pace_genre_ref.copy_(torch.from_numpy(refs))
             if model_config.piece_phase:  # where in its dance's bar each row starts and ends
-                waltz = [names[g] == "W" for g in genre_of]  # the data's waltzes' genre
-                pw = pace_weights(pose_channel_names(skeleton), norm.pose_mean, norm.pose_std)
-                L, fps = model_config.piece_length, train[0].fps
-                table = piece_phases(index, poses, masks, waltz, pw, fps, L)
+                table, bars = phase_tables(
+                    tr, index, skeleton, norm, train[0].fps, L=model_config.piece_length
+                )
                 model.piece_phase.copy_(torch.from_numpy(table))
-                bars = [float(g == "W") for g in names]  # ... and which genres have a clear bar
-                model.phase_genres.copy_(torch.tensor(bars))
+                model.phase_genres.copy_(torch.from_numpy(bars))  # ... which genres have a bar
         tr, va = with_piece_labels(model, tr), with_piece_labels(model, va)
     val_chunks = fixed_chunks(va, val_len) if val_len >= 2 else None
     model.train()
