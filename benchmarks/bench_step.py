@@ -8,10 +8,15 @@ sampling LSTM-SA of the shipped model's sizes (mixture head of 8, music context 
 sampling at temperature 1 inside the compiled step; target p99 < 1 ms). The recurrent architectures step in
 numpy (``livedance.model.faststep``, what ``Dancer`` uses); the ``lstm-sa/torch`` row times the same
 network on ``DanceModel.step`` for comparison. Weights are random unless
-``--model`` points at a checkpoint (timing does not depend on the weights). Targets for
-``lstm-sa``: p99 < 2 ms, generation >= 200x real time.
+``--model`` points at a checkpoint (timing does not depend on the weights). The features are
+seeded noise unless ``--song`` gives a song, whose features (the file extractor's) are stepped
+instead, repeated where the song is shorter than the steps: the draw's priors that read the
+music's genre then act as they do live (the shipped model's phase prior only while a waltz is
+heard). Targets for ``lstm-sa``: p99 < 2 ms, generation >= 200x real time.
 
     .venv/bin/python benchmarks/bench_step.py [--steps 10000] [--archs lstm-sa,cnn]
+    .venv/bin/python benchmarks/bench_step.py --model models/lstm-sa-sampling-dwm23.pt \
+        --no-torch --steps 5000 --song ../shared/data/dwm/DANCE_W_14/audio.mp3
 
 The machine is shared: run it when it is quiet, and read ``load`` in the header.
 """
@@ -31,7 +36,8 @@ import torch
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from livedance.features import FeatureConfig  # noqa: E402
+from livedance.errors import LivedanceError  # noqa: E402
+from livedance.features import FeatureConfig, extract_file  # noqa: E402
 from livedance.model.checkpoint import Normalisation, save_checkpoint  # noqa: E402
 from livedance.model.dancer import load_dancer  # noqa: E402
 from livedance.model.network import ARCHS, DanceModel, ModelConfig  # noqa: E402
@@ -61,9 +67,15 @@ def random_checkpoint(arch: str, path: Path) -> Path:
     return save_checkpoint(path, model, skeleton=DWM23, feature_config=fc, norm=norm)
 
 
-def bench(path: Path, steps: int, seconds: float, fast: bool = True) -> dict[str, float]:
+def bench(
+    path: Path, steps: int, seconds: float, fast: bool = True, song: Path | None = None
+) -> dict[str, float]:
     dancer = load_dancer(path, threads=1, fast=fast)
-    feats = np.random.default_rng(0).normal(size=(max(steps, 1000), dancer.feature_config.dim))
+    n = max(steps, 1000)
+    if song is None:
+        feats = np.random.default_rng(0).normal(size=(n, dancer.feature_config.dim))
+    else:
+        feats = np.resize(extract_file(song, dancer.feature_config), (n, dancer.feature_config.dim))
     feats = feats.astype(np.float32)
     for f in feats[:200]:  # warm-up
         dancer.step(f)
@@ -96,11 +108,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--archs", default=",".join((SAMPLING_ROW, *ARCHS)))
     ap.add_argument("--model", help="time this checkpoint instead of random weights")
     ap.add_argument("--no-torch", action="store_true", help="skip the PyTorch-step row of lstm-sa")
+    ap.add_argument("--song", type=Path, help="step this song's features instead of noise")
     args = ap.parse_args(argv)
     load = os.getloadavg()[0]
+    music = f"the features of {args.song}" if args.song else "seeded noise as features"
     print(
         f"torch {torch.__version__}, 1 thread, {os.cpu_count()} CPUs, load {load:.2f}, "
-        f"{args.steps} steps"
+        f"{args.steps} steps, {music}"
     )
     print(
         f"{'arch':<13} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} {'step x rt':>9} "
@@ -117,7 +131,11 @@ def main(argv: list[str] | None = None) -> int:
             if name in ("lstm-sa", "model") and not args.no_torch:
                 rows.append((f"{name}/torch", False))  # the same network on DanceModel.step
             for label, fast in rows:
-                r = bench(path, args.steps, args.seconds, fast=fast)
+                try:
+                    r = bench(path, args.steps, args.seconds, fast=fast, song=args.song)
+                except LivedanceError as err:  # an unreadable song or checkpoint
+                    print(f"livedance: error: {err}", file=sys.stderr)
+                    return 2
                 ok = ""
                 if label in ("lstm-sa", "model"):
                     ok = "  " + ("PASS" if r["p99"] < 2.0 and r["gen_rt"] >= 200 else "FAIL")

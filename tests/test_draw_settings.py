@@ -92,14 +92,16 @@ def test_every_draw_setting_is_danced_alike_by_both_steps(tmp_path) -> None:
            "piece_pace_band": 0.6, "piece_pace_genre": 0.5, "piece_pace_genre_tau": 100.0,
            "piece_genre_hold": 20.0, "piece_genre_hold_tau": 60.0,
            "piece_genre_hold_share": 0.6, "piece_genre_ramp": 3.0,
-           "piece_genre_start": 1.5, "piece_next_release": 0.5}  # fmt: skip
+           "piece_genre_start": 1.5, "piece_next_release": 0.5, "piece_phase": 100.0,
+           "piece_phase_member": 500.0}  # fmt: skip
     base = load_checkpoint(SAMPLING_MODEL, reader="numpy")
     spec = importlib.util.spec_from_file_location("draw_settings", SCRIPT)
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)
-    # every one but the song prior and the phase prior, off in the shipped model (the phase
-    # prior's settings: tests/test_phase_prior.py, the two steps alike)
-    assert set(new) | {"piece_song", "piece_phase", "piece_phase_member"} == set(DRAW_SETTINGS)
+    # every one but the song prior, off in the shipped model (the phase prior acts only while a
+    # waltz is heard, which these features may not be: tests/test_phase_prior.py has the two
+    # steps alike with it acting)
+    assert set(new) | {"piece_song"} == set(DRAW_SETTINGS)
     on = {k: v for k, v in new.items() if k not in DRAW_PRIORS or getattr(base.config, k) > 0}
     assert set(on) == set(new)  # the shipped model has every one of these priors on
     out = tmp_path / "all.pt"

@@ -3,6 +3,7 @@ card's "The dance's tempo (stop 35)"."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 
 import numpy as np
@@ -59,11 +60,11 @@ def test_a_constant_offset_locks_and_another_tempo_does_not() -> None:
     assert ceiling.locking(mine, other) < 0.5
 
 
-@pytest.mark.skipif(not SAMPLING_MODEL.is_file(), reason="shipped model not present")
-def test_every_piece_is_a_training_window_and_rebuilt_from_them_a_waltz_keeps_its_bar(
-    dwm_dir,
-) -> None:
-    from livedance.eval import metrics
+@pytest.fixture(scope="module")
+def shipped(dwm_dir):
+    """The shipped model, the split, and each codebook row's training window."""
+    if not SAMPLING_MODEL.is_file():
+        pytest.skip("shipped model not present")
     from livedance.eval.harness import load_split
     from livedance.model.checkpoint import load_checkpoint
 
@@ -71,7 +72,15 @@ def test_every_piece_is_a_training_window_and_rebuilt_from_them_a_waltz_keeps_it
     ck = load_checkpoint(SAMPLING_MODEL)
     split, test = load_split(str(dwm_dir), "test")
     train = list(split.train)
-    src = study.row_sources(ck, train)
+    return study, ck, train, test, study.row_sources(ck, train)
+
+
+def test_every_piece_is_a_training_window_and_rebuilt_from_them_a_waltz_keeps_its_bar(
+    shipped,
+) -> None:
+    from livedance.eval import metrics
+
+    study, ck, train, test, src = shipped
     book = np.asarray(ck.weights["piece_book"], np.float32)
     width = book.shape[1]
     for row in (0, 1, 777, len(book) - 1):
@@ -86,3 +95,35 @@ def test_every_piece_is_a_training_window_and_rebuilt_from_them_a_waltz_keeps_it
     assert study.peak_per_minute(got, FPS) == pytest.approx(
         study.peak_per_minute(real, FPS), rel=0.02
     )
+
+
+def test_the_shipped_model_goes_on_in_a_held_out_waltzs_bar(shipped) -> None:
+    """The phase prior, on in the shipped model since stop 36: from 10 s into a held-out waltz
+    the drawn rows start nearer where the row before ended in its dance's bar than the same
+    model's draws without the prior (mean slip about -0.1 frames against -0.7, two thirds of
+    the draws within 2 frames against about half)."""
+    from livedance.model.dancer import Dancer
+
+    study, ck, train, test, src = shipped
+    assert ck.config.piece_phase > 0 and ck.config.piece_phase_member > 0
+    phases = [study.bar_phase(s.poses, FPS, study.WALTZ_BAR if s.genre == "W" else
+                              study.ANY_REPEAT) for s in train]  # fmt: skip
+    waltz = np.array([s.genre == "W" for s in train])
+    song = next(s for s in test if s.genre == "W")
+    # the same checkpoint without the prior: its settings at 0 and its two tables left out
+    off = dataclasses.replace(
+        ck, config=dataclasses.replace(ck.config, piece_phase=0.0, piece_phase_member=0.0),
+        weights={k: v for k, v in ck.weights.items() if k not in ("piece_phase", "phase_genres")},
+        _model=None,
+    )  # fmt: skip
+    slips = {}
+    for name, model in (("on", ck), ("off", off)):
+        dancer = Dancer(model)
+        slips[name] = np.concatenate([
+            study.slips(study.danced(dancer, song.features[:1500], seed)[1][study.SKIP // 10 :],
+                        src, phases, waltz, ck.config.piece_length) for seed in (0, 1)
+        ])  # fmt: skip
+    on, off = slips["on"], slips["off"]
+    assert len(on) > 100 and len(off) > 100
+    assert abs(on.mean()) < 0.5 * abs(off.mean()), (on.mean(), off.mean())
+    assert np.mean(np.abs(on) < 2) > np.mean(np.abs(off) < 2) + 0.08
