@@ -5,8 +5,8 @@ dances ("The dance's tempo (stop 35)" in models/README.md).
 
 The real waltzes of the data step at one bar (three beats) every 2 s or so: the mean joint speed
 peaks at 29-30 per minute, the music's bar at about 88 beats per minute. Four measurements on
-the held-out waltzes (the validation and test songs, never trained on), each from the first 10 s
-on:
+the held-out waltzes (the validation and test songs, never trained on), and a fifth on every
+waltz of the data, each from the first 10 s on:
 
 1. **The bar's frequency**: the strongest peak of the mean joint speed's spectrum between 20 and
    40 per minute, of the real dance and of the generated dances (the compiled step, as live; the
@@ -23,6 +23,11 @@ on:
    slow.
 4. **Music played faster or slower**: the held-out waltzes' features played 0.8 and 1.25 times as
    fast (``train.augment.stretch_features``); the generated bar frequency against that at 1.
+5. **Can the music tell the bar?** (every waltz of the data, no model): the strongest repeat of
+   a music feature (the loudness, ``log_rms``, and the onset strength) between 20 and 40 per
+   minute, over the song from 10 s in and over 20-s windows every 10 s, against the real
+   dance's bar: on how many songs, and in what share of the windows, it is within 3%. A dance
+   that follows the music's tempo needs a clock that does.
 
 About a minute on two cores with three seeds. Bad input gets one ``livedance: error:`` line and
 exit code 2.
@@ -55,6 +60,9 @@ MODEL = ROOT / "models" / "lstm-sa-sampling-dwm23.pt"
 SKIP = 250  # frames left out at a stream's start (10 s)
 BAR_FRAMES = 51.0  # a waltz's bar in frames (88 beats per minute, three beats)
 RATES = (0.8, 1.25)
+MUSIC_BAR_COLUMNS = ("log_rms", "onset_strength")  # measurement 5's music features
+MUSIC_BAR_WINDOW = 500  # frames (20 s), measurement 5's windows, every half window
+MUSIC_BAR_TOLERANCE = 0.03
 
 
 def peak_per_minute(x: np.ndarray, fps: float, band: tuple[float, float] = WALTZ_BAR) -> float:
@@ -146,6 +154,25 @@ def slips(drawn: list[int], sources: np.ndarray, phases: list[np.ndarray], waltz
     return out
 
 
+def music_bar(seqs: list, column: int, fps: float) -> tuple[int, float]:
+    """Measurement 5: on how many of ``seqs`` the strongest repeat of feature ``column`` in the
+    waltz's bar band, from 10 s in, is within ``MUSIC_BAR_TOLERANCE`` of the real dance's bar,
+    and the share of their 20-s windows (every 10 s) in which it is."""
+
+    def near(x: np.ndarray, bar: float) -> bool:
+        return abs(peak_per_minute(x, fps) / bar - 1.0) < MUSIC_BAR_TOLERANCE
+
+    songs, windows = 0, []
+    step = MUSIC_BAR_WINDOW // 2
+    for s in seqs:
+        bar = peak_per_minute(metrics.joint_speed(s.poses, fps)[SKIP:], fps)
+        x = np.asarray(s.features[SKIP:, column], np.float64)
+        songs += near(x, bar)
+        starts = range(0, len(x) - MUSIC_BAR_WINDOW + 1, step)
+        windows += [near(x[a : a + MUSIC_BAR_WINDOW], bar) for a in starts]
+    return songs, float(np.mean(windows)) if windows else float("nan")
+
+
 def study(model_path: str, data: str, seeds: int, log=print) -> dict:
     """Every measurement; prints the tables with ``log`` and returns the figures."""
     ck = load_checkpoint(model_path)
@@ -203,6 +230,16 @@ def study(model_path: str, data: str, seeds: int, log=print) -> dict:
     log("\n4. the music played faster or slower: the generated bar against that at 1 (median)")
     for rate, v in out["stretched"].items():
         log(f"   {rate:g} times as fast: {v:.3f} (a dance that follows: {rate:g})")
+    waltzes = [s for s in train + list(split.val) + list(test) if s.genre == "W"]
+    log(f"\n5. can the music tell the bar? the strongest repeat of a music feature in the bar band "
+        f"against the real dance's bar, within {MUSIC_BAR_TOLERANCE:.0%}, over all "
+        f"{len(waltzes)} waltzes")  # fmt: skip
+    out["music_bar"] = {}
+    for name in MUSIC_BAR_COLUMNS:
+        songs, share = music_bar(waltzes, names.index(name), fps)
+        out["music_bar"][name] = (songs, share)
+        log(f"   {name}: the whole song on {songs} of {len(waltzes)}; "
+            f"{share:.0%} of the 20-s windows")  # fmt: skip
     return out
 
 

@@ -48,6 +48,21 @@ def test_the_bar_phase_of_a_steady_dance_runs_at_its_repeat() -> None:
     assert rate == pytest.approx(2 * np.pi / 50.0, rel=0.01)
 
 
+def test_the_music_tells_the_bar_where_its_feature_repeats_with_the_dance() -> None:
+    from types import SimpleNamespace
+
+    study = _script("tempo_study")
+    t = np.arange(2000)
+    step = 0.02 * (1 + 0.5 * np.sin(2 * np.pi * t / 50.0))  # the joints' step: 30 a minute
+    poses = np.zeros((2000, 23, 3))
+    poses[:, :, 0] = np.cumsum(step)[:, None]
+    features = np.stack([np.sin(2 * np.pi * t / 50.0 + 1.0),  # the dance's bar, offset
+                         np.sin(2 * np.pi * t / 62.5)], 1)  # 24 a minute  # fmt: skip
+    song = SimpleNamespace(poses=poses, features=features)
+    assert study.music_bar([song, song], 0, FPS) == (2, 1.0)
+    assert study.music_bar([song], 1, FPS) == (0, 0.0)
+
+
 def test_a_constant_offset_locks_and_another_tempo_does_not() -> None:
     ceiling = _script("score_ceiling")
     t = np.arange(1500) / FPS
