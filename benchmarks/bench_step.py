@@ -9,10 +9,10 @@ sampling at temperature 1 inside the compiled step; target p99 < 1 ms). The recu
 numpy (``livedance.model.faststep``, what ``Dancer`` uses); the ``lstm-sa/torch`` row times the same
 network on ``DanceModel.step`` for comparison. Weights are random unless
 ``--model`` points at a checkpoint (timing does not depend on the weights). The features are
-seeded noise unless ``--song`` gives a song, whose features (the file extractor's) are stepped
-instead, repeated where the song is shorter than the steps: the draw's priors that read the
-music's genre then act as they do live (the shipped model's phase prior only while a waltz is
-heard). Targets for ``lstm-sa``: p99 < 2 ms, generation >= 200x real time.
+seeded noise unless ``--song`` gives a song, whose features (the file extractor's, through the
+feature cache) are stepped instead, repeated where the song is shorter than the steps: the
+draw's priors that read the music's genre then act as they do live (the shipped model's phase
+prior only while a waltz is heard). Targets for ``lstm-sa``: p99 < 2 ms, generation >= 200x real time.
 
     .venv/bin/python benchmarks/bench_step.py [--steps 10000] [--archs lstm-sa,cnn]
     .venv/bin/python benchmarks/bench_step.py --model models/lstm-sa-sampling-dwm23.pt \
@@ -36,8 +36,9 @@ import torch
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from livedance.data.cache import cached_features  # noqa: E402
 from livedance.errors import LivedanceError  # noqa: E402
-from livedance.features import FeatureConfig, extract_file  # noqa: E402
+from livedance.features import FeatureConfig  # noqa: E402
 from livedance.model.checkpoint import Normalisation, save_checkpoint  # noqa: E402
 from livedance.model.dancer import load_dancer  # noqa: E402
 from livedance.model.network import ARCHS, DanceModel, ModelConfig  # noqa: E402
@@ -75,7 +76,8 @@ def bench(
     if song is None:
         feats = np.random.default_rng(0).normal(size=(n, dancer.feature_config.dim))
     else:
-        feats = np.resize(extract_file(song, dancer.feature_config), (n, dancer.feature_config.dim))
+        music = cached_features(song, dancer.feature_config)  # the file extractor's, cached
+        feats = np.resize(music, (n, dancer.feature_config.dim))
     feats = feats.astype(np.float32)
     for f in feats[:200]:  # warm-up
         dancer.step(f)
@@ -133,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
             for label, fast in rows:
                 try:
                     r = bench(path, args.steps, args.seconds, fast=fast, song=args.song)
-                except LivedanceError as err:  # an unreadable song or checkpoint
+                except (LivedanceError, OSError) as err:  # an unreadable song or checkpoint
                     print(f"livedance: error: {err}", file=sys.stderr)
                     return 2
                 ok = ""

@@ -140,6 +140,13 @@ def danced(dancer, features: np.ndarray, seed: int) -> tuple[np.ndarray, list[in
     return np.concatenate(out), drawn
 
 
+def train_phases(train: list, fps: float) -> tuple[list[np.ndarray], np.ndarray]:
+    """Each training dance's bar phase (``bar_phase``: about its bar for a waltz, about its
+    strongest repeat otherwise) and which are waltzes: what ``slips`` reads."""
+    phases = [bar_phase(s.poses, fps, WALTZ_BAR if s.genre == "W" else ANY_REPEAT) for s in train]
+    return phases, np.array([s.genre == "W" for s in train])
+
+
 def slips(drawn: list[int], sources: np.ndarray, phases: list[np.ndarray], waltz: np.ndarray,
           length: int) -> list[float]:  # fmt: skip
     """Measurement 3: the phase slip (frames of a waltz's bar) of each draw after the first,
@@ -184,8 +191,7 @@ def study(model_path: str, data: str, seeds: int, log=print) -> dict:
     dancer = load_dancer(model_path)
     fps, length = dancer.fps, ck.config.piece_length
     sources = row_sources(ck, train)
-    phases = [bar_phase(s.poses, fps, WALTZ_BAR if s.genre == "W" else ANY_REPEAT) for s in train]
-    waltz = np.array([s.genre == "W" for s in train])
+    phases, waltz = train_phases(train, fps)
     names = list(FeatureConfig().names)
     flat = np.zeros(len(names)), np.ones(len(names))  # raw features: no normalisation
     rows, slip, stretched = [], [], {r: [] for r in RATES}

@@ -121,9 +121,7 @@ def test_the_shipped_model_goes_on_in_a_held_out_waltzs_bar(shipped) -> None:
 
     study, ck, train, test, src = shipped
     assert ck.config.piece_phase > 0 and ck.config.piece_phase_member > 0
-    phases = [study.bar_phase(s.poses, FPS, study.WALTZ_BAR if s.genre == "W" else
-                              study.ANY_REPEAT) for s in train]  # fmt: skip
-    waltz = np.array([s.genre == "W" for s in train])
+    phases, waltz = study.train_phases(train, FPS)
     song = next(s for s in test if s.genre == "W")
     # the same checkpoint without the prior: its settings at 0 and its two tables left out
     off = dataclasses.replace(
