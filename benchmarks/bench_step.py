@@ -12,11 +12,14 @@ network on ``DanceModel.step`` for comparison. Weights are random unless
 seeded noise unless ``--song`` gives a song, whose features (the file extractor's, through the
 feature cache) are stepped instead, repeated where the song is shorter than the steps: the
 draw's priors that read the music's genre then act as they do live (the shipped model's phase
-prior only while a waltz is heard). Targets for ``lstm-sa``: p99 < 2 ms, generation >= 200x real time.
+prior only while a waltz is heard). ``--rate R`` plays that song R times as fast (its features
+stretched, ``train.augment.stretch_features``), so that the shipped model's tempo clock
+(``livedance.model.clock``) steps the network about R times a frame once it has read
+the rate, as live. Targets for ``lstm-sa``: p99 < 2 ms, generation >= 200x real time.
 
     .venv/bin/python benchmarks/bench_step.py [--steps 10000] [--archs lstm-sa,cnn]
     .venv/bin/python benchmarks/bench_step.py --model models/lstm-sa-sampling-dwm23.pt \
-        --no-torch --steps 5000 --song ../shared/data/dwm/DANCE_W_14/audio.mp3
+        --no-torch --steps 5000 --song ../shared/data/dwm/DANCE_W_14/audio.mp3 [--rate 1.25]
 
 The machine is shared: run it when it is quiet, and read ``load`` in the header.
 """
@@ -44,6 +47,7 @@ from livedance.model.dancer import load_dancer  # noqa: E402
 from livedance.model.network import ARCHS, DanceModel, ModelConfig  # noqa: E402
 from livedance.model.poses import pose_channel_names  # noqa: E402
 from livedance.skeleton import DWM23  # noqa: E402
+from livedance.train.augment import stretch_features  # noqa: E402
 
 FPS = 25.0
 
@@ -69,7 +73,12 @@ def random_checkpoint(arch: str, path: Path) -> Path:
 
 
 def bench(
-    path: Path, steps: int, seconds: float, fast: bool = True, song: Path | None = None
+    path: Path,
+    steps: int,
+    seconds: float,
+    fast: bool = True,
+    song: Path | None = None,
+    rate: float = 1.0,
 ) -> dict[str, float]:
     dancer = load_dancer(path, threads=1, fast=fast)
     n = max(steps, 1000)
@@ -77,17 +86,22 @@ def bench(
         feats = np.random.default_rng(0).normal(size=(n, dancer.feature_config.dim))
     else:
         music = cached_features(song, dancer.feature_config)  # the file extractor's, cached
+        if rate != 1.0:  # the song played faster or slower
+            fc = dancer.feature_config
+            music = stretch_features(music, rate, fc.names, np.zeros(fc.dim), np.ones(fc.dim))
         feats = np.resize(music, (n, dancer.feature_config.dim))
     feats = feats.astype(np.float32)
     for f in feats[:200]:  # warm-up
         dancer.step(f)
     dancer.reset()
     times = np.empty(steps)
+    followed = 0  # frames the tempo clock steps at a rate other than 1
     clock = time.perf_counter
     for i in range(steps):
         t = clock()
         dancer.step(feats[i])
         times[i] = clock() - t
+        followed += dancer.tempo_rate != 1.0
     n = int(seconds * FPS)
     long = np.resize(feats, (n, feats.shape[1]))
     t = clock()
@@ -100,6 +114,7 @@ def bench(
         "max": float(ms.max()),
         "step_rt": 1e3 / FPS / float(ms.mean()),
         "gen_rt": n / FPS / gen,
+        "followed": followed / steps,
     }
 
 
@@ -111,9 +126,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", help="time this checkpoint instead of random weights")
     ap.add_argument("--no-torch", action="store_true", help="skip the PyTorch-step row of lstm-sa")
     ap.add_argument("--song", type=Path, help="step this song's features instead of noise")
+    ap.add_argument("--rate", type=float, default=1.0, help="play --song this many times as fast")
     args = ap.parse_args(argv)
+    if not (args.rate > 0 and np.isfinite(args.rate)) or (args.rate != 1.0 and not args.song):
+        print(f"livedance: error: --rate {args.rate} needs --song and a positive number",
+              file=sys.stderr)  # fmt: skip
+        return 2
     load = os.getloadavg()[0]
     music = f"the features of {args.song}" if args.song else "seeded noise as features"
+    if args.rate != 1.0:
+        music += f" played {args.rate:g} times as fast"
     print(
         f"torch {torch.__version__}, 1 thread, {os.cpu_count()} CPUs, load {load:.2f}, "
         f"{args.steps} steps, {music}"
@@ -134,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append((f"{name}/torch", False))  # the same network on DanceModel.step
             for label, fast in rows:
                 try:
-                    r = bench(path, args.steps, args.seconds, fast=fast, song=args.song)
+                    r = bench(path, args.steps, args.seconds, fast, args.song, args.rate)
                 except (LivedanceError, OSError) as err:  # an unreadable song or checkpoint
                     print(f"livedance: error: {err}", file=sys.stderr)
                     return 2
@@ -143,9 +165,10 @@ def main(argv: list[str] | None = None) -> int:
                     ok = "  " + ("PASS" if r["p99"] < 2.0 and r["gen_rt"] >= 200 else "FAIL")
                 if label == SAMPLING_ROW:
                     ok = "  " + ("PASS" if r["p99"] < 1.0 else "FAIL") + " (p99 < 1 ms)"
+                clock = f"  (the tempo clock off 1 on {r['followed']:.0%})" if r["followed"] else ""
                 print(
                     f"{label:<13} {r['p50']:>7.3f} {r['p99']:>7.3f} {r['max']:>7.2f} "
-                    f"{r['step_rt']:>8.0f}x {r['gen_rt']:>12.0f}x{ok}"
+                    f"{r['step_rt']:>8.0f}x {r['gen_rt']:>12.0f}x{ok}{clock}"
                 )
     return 0
 

@@ -48,6 +48,8 @@ from livedance.errors import AudioError, ConfigError
 _LOG_FLOOR = 1e-6
 FEATURE_VERSION = 3  # bump when the numbers change: it keys the feature cache
 MEL_FLOOR = 1e-5  # floor of the mel energies before log10: silence gives finite, moderate MFCCs
+IMPULSES = ("onset", "beat")  # features that mark single frames (a song played faster moves them)
+TEMPO = "bpm"  # the feature that is a tempo (a song played r times as fast reads r times it)
 
 
 def dct_matrix(n_coeffs: int, n_filters: int) -> np.ndarray:

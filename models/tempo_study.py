@@ -22,7 +22,10 @@ waltz of the data, each from the first 10 s on:
    that goes back in the bar. A slip of -1 frame a draw (a draw every 10 frames) is a bar 10%
    slow.
 4. **Music played faster or slower**: the held-out waltzes' features played 0.8 and 1.25 times as
-   fast (``train.augment.stretch_features``); the generated bar frequency against that at 1.
+   fast (``train.augment.stretch_features``); the generated bar frequency against that at 1, from
+   10 s in and from 30 s in (when the tempo clock, ``livedance.model.clock``, can first have
+   read the rate: three readings of 20 s, 5 s apart), and the share of the frames on which the
+   clock steps the model at another rate than 1.
 5. **Can the music tell the bar?** (every waltz of the data, no model): the strongest repeat of
    a music feature (the loudness, ``log_rms``, and the onset strength) between 20 and 40 per
    minute, over the song from 10 s in and over 20-s windows every 10 s, against the real
@@ -50,6 +53,7 @@ from livedance.eval.harness import load_split  # noqa: E402
 from livedance.features import FeatureConfig  # noqa: E402
 from livedance.model import pieces  # noqa: E402
 from livedance.model.checkpoint import load_checkpoint  # noqa: E402
+from livedance.model.clock import AGREE, HOP, WINDOW  # noqa: E402
 from livedance.model.dancer import load_dancer  # noqa: E402
 from livedance.model.pieces import ANY_REPEAT, WALTZ_BAR, window_starts  # noqa: E402
 from livedance.model.poses import decode_channels, encode_poses  # noqa: E402
@@ -63,6 +67,8 @@ RATES = (0.8, 1.25)
 MUSIC_BAR_COLUMNS = ("log_rms", "onset_strength")  # measurement 5's music features
 MUSIC_BAR_WINDOW = 500  # frames (20 s), measurement 5's windows, every half window
 MUSIC_BAR_TOLERANCE = 0.03
+LOCKED = WINDOW + HOP * (AGREE - 1)  # the first frame the tempo clock can follow (30 s)
+MIN_LATE = 250  # frames (10 s) from LOCKED on that a song needs for measurement 4's late bar
 
 
 def peak_per_minute(x: np.ndarray, fps: float, band: tuple[float, float] = WALTZ_BAR) -> float:
@@ -140,6 +146,17 @@ def danced(dancer, features: np.ndarray, seed: int) -> tuple[np.ndarray, list[in
     return np.concatenate(out), drawn
 
 
+def clocked(dancer, features: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The joints of a stream from ``features`` and the tempo clock's rate at each frame (the
+    rate is set at the clock's reading frames, every ``HOP``: a block of them runs at one)."""
+    dancer.reset(seed)
+    joints, rates = [], []
+    for a in range(0, len(features), HOP):
+        joints.append(dancer.run(features[a : a + HOP])[0])
+        rates += [dancer.tempo_rate] * len(joints[-1])
+    return np.concatenate(joints), np.array(rates)
+
+
 def train_phases(train: list, fps: float) -> tuple[list[np.ndarray], np.ndarray]:
     """Each training dance's bar phase (``bar_phase``: about its bar for a waltz, about its
     strongest repeat otherwise) and which are waltzes: what ``slips`` reads."""
@@ -195,6 +212,7 @@ def study(model_path: str, data: str, seeds: int, log=print) -> dict:
     names = list(FeatureConfig().names)
     flat = np.zeros(len(names)), np.ones(len(names))  # raw features: no normalisation
     rows, slip, stretched = [], [], {r: [] for r in RATES}
+    stretched_late, followed = {r: [] for r in RATES}, {r: [] for r in RATES}
     log(
         f"1-2. the held-out waltzes' bar (per minute), seeds 0-{seeds - 1} ({Path(model_path).name})"
     )
@@ -203,16 +221,26 @@ def study(model_path: str, data: str, seeds: int, log=print) -> dict:
     for s in held:
         real = peak_per_minute(metrics.joint_speed(s.poses, fps)[SKIP:], fps)
         again = peak_per_minute(metrics.joint_speed(rebuilt(ck, ck.model, s), fps)[SKIP:], fps)
-        gen = []
+        gen, gen_late = [], []
         for seed in range(seeds):
             joints, drawn = danced(dancer, s.features, seed)
             gen.append(peak_per_minute(metrics.joint_speed(joints, fps)[SKIP:], fps))
+            gen_late.append(peak_per_minute(metrics.joint_speed(joints, fps)[LOCKED:], fps))
             slip += slips(drawn[SKIP // length :], sources, phases, waltz, length)
         for rate in RATES:
             f = stretch_features(s.features, rate, names, *flat)
-            at = [peak_per_minute(metrics.joint_speed(dancer.generate(f, seed=q)[0], fps)[SKIP:],
-                                  fps) for q in range(seeds)]  # fmt: skip
+            at, late, clock = [], [], []
+            for q in range(seeds):
+                joints, rates = clocked(dancer, f, q)
+                speed = metrics.joint_speed(joints, fps)
+                at.append(peak_per_minute(speed[SKIP:], fps))
+                if len(speed) >= LOCKED + MIN_LATE:
+                    late.append(peak_per_minute(speed[LOCKED:], fps))
+                clock.append(rates)
             stretched[rate].append(np.median(at) / np.median(gen))
+            if late:
+                stretched_late[rate].append(np.median(late) / np.median(gen_late))
+            followed[rate].append(np.concatenate(clock))
         rows.append((real, again, float(np.median(gen))))
         cells = ", ".join(f"{g:.1f}" for g in gen)
         log(f"| {s.name} | {real:.1f} | {again:.1f} | {np.median(gen):.1f} ({cells}) |")
@@ -223,6 +251,11 @@ def study(model_path: str, data: str, seeds: int, log=print) -> dict:
         "generated_ratio": float(np.median(r[:, 2] / r[:, 0])),
         "slip": np.array(slip),
         "stretched": {rate: float(np.median(v)) for rate, v in stretched.items()},
+        "stretched_late": {
+            r: float(np.median(v)) if v else float("nan") for r, v in stretched_late.items()
+        },  # fmt: skip
+        "late_songs": {r: len(v) for r, v in stretched_late.items()},
+        "followed": {r: np.concatenate(v) for r, v in followed.items()},
     }
     log(f"\nover the real bar: rebuilt {out['rebuilt_ratio']:.3f}, generated "
         f"{out['generated_ratio']:.3f} (medians over the songs)")  # fmt: skip
@@ -233,9 +266,17 @@ def study(model_path: str, data: str, seeds: int, log=print) -> dict:
         f"{np.mean(np.abs(sl) < 2):.2f}; behind by 2-6 frames {np.mean((sl >= -6) & (sl < -2)):.2f}"
         f", ahead by 2-6 {np.mean((sl >= 2) & (sl < 6)):.2f}")  # fmt: skip
     log("   histogram, 4-frame bins from -26: " + " ".join(str(int(h)) for h in hist))
-    log("\n4. the music played faster or slower: the generated bar against that at 1 (median)")
+    log("\n4. the music played faster or slower: the generated bar against that at 1 (median), "
+        f"from 10 s in and from {LOCKED / fps:.0f} s in (the songs that long), and the frames "
+        "on which the tempo clock steps the model at another rate than 1")  # fmt: skip
     for rate, v in out["stretched"].items():
-        log(f"   {rate:g} times as fast: {v:.3f} (a dance that follows: {rate:g})")
+        on = out["followed"][rate]
+        moved = on[on != 1.0]
+        at = f" at {np.median(moved):.3f} (median)" if len(moved) else ""
+        log(f"   {rate:g} times as fast: {v:.3f}; from {LOCKED / fps:.0f} s "
+            f"{out['stretched_late'][rate]:.3f} ({out['late_songs'][rate]} of {len(held)} songs);"
+            f" the clock off 1 on {len(moved) / max(len(on), 1):.0%} of the frames{at} "
+            f"(a dance that follows: {rate:g})")  # fmt: skip
     waltzes = [s for s in train + list(split.val) + list(test) if s.genre == "W"]
     log(f"\n5. can the music tell the bar? the strongest repeat of a music feature in the bar band "
         f"against the real dance's bar, within {MUSIC_BAR_TOLERANCE:.0%}, over all "

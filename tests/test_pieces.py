@@ -828,7 +828,8 @@ def test_piece_training_stores_the_prior_tables_and_the_priors_leave_training_al
                          genre_input=2, piece_genre=weight, piece_song=song,
                          piece_pace=song, piece_next=song,
                          piece_pace_genre=song / 3, piece_genre_hold=song * 4,
-                         piece_phase=song * 10, piece_phase_member=song * 20)  # fmt: skip
+                         piece_phase=song * 10, piece_phase_member=song * 20,
+                         tempo_follow=song)  # fmt: skip
         torch.manual_seed(0)
         runs[song] = train_model(seqs[:3], seqs[3:], mc, tiny_train(epochs=3, **off), DWM23,
                                  progress=False)  # fmt: skip
@@ -836,7 +837,7 @@ def test_piece_training_stores_the_prior_tables_and_the_priors_leave_training_al
     assert set(b) - set(a) == {"piece_genre", "piece_song", "song_context", "piece_speed",
                                "pace_weights", "pace_ref", "piece_next",
                                "pace_genre_ref", "genre_lean_ref", "piece_phase",
-                               "phase_genres"}  # fmt: skip
+                               "phase_genres", "tempo_template", "tempo_genres"}  # fmt: skip
     for k in a:  # the priors act in the live step only: training gives the same weights
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
     other = {k: getattr(mc, k) * 0.5 or 0.5 for k in DRAW_SETTINGS}  # every draw setting

@@ -150,6 +150,12 @@ class ModelConfig:
     #   dance's tempo"). In the live step only, as piece_genre
     piece_phase_member: float = _draw(0.0)  # with piece_phase, >= 0: the member danced is chosen
     #   with that phase difference too, this times it beside the distance from the pose
+    tempo_follow: float = _prior(0.0)  # with pieces and piece_pace_genre, > 0: the tempo clock
+    #   (livedance.model.clock): the dance follows the music's tempo. Every 5 s the last 20 s of
+    #   the onset strength are matched, on a logarithmic lag axis, against the training songs'
+    #   of the genre the steady reading names (the tempo_template and tempo_genres buffers, set
+    #   by training), and where three readings agree the model is stepped that many times a
+    #   frame. In the live step only (Dancer.step and Dancer.run alike), as piece_genre
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHS:
@@ -194,13 +200,14 @@ class ModelConfig:
             or not (self.piece_genre_hold_tau >= 1)
             or not (0.0 <= self.piece_genre_hold_share <= 1.0)
             or min(self.piece_genre_ramp, self.piece_genre_start) < 0
-            or min(self.piece_phase, self.piece_phase_member) < 0
+            or min(self.piece_phase, self.piece_phase_member, self.tempo_follow) < 0
             or not (self.piece_temperature > 0)
         ):
             raise ValueError(
                 "pieces, piece_fade, piece_match, piece_velocity, piece_genre, piece_song, "
                 "piece_songs, piece_pace, piece_pace_band, piece_next, piece_genre_hold, "
-                "piece_genre_ramp, piece_genre_start, piece_phase and piece_phase_member must not be "
+                "piece_genre_ramp, piece_genre_start, piece_phase, piece_phase_member and tempo_follow "
+                "must not be "
                 "negative, piece_length, "
                 "piece_pace_tau, piece_pace_genre_tau and "
                 "piece_genre_hold_tau must be at least 1, piece_pace_genre and "
@@ -247,6 +254,11 @@ class ModelConfig:
             )
         if self.piece_phase_member and not self.piece_phase:
             raise ValueError("piece_phase_member needs the phase prior (piece_phase)")
+        if self.tempo_follow and not (self.pieces and self.piece_pace_genre):
+            raise ValueError(
+                "tempo_follow needs a piece head (pieces) and the steady genre reading "
+                "(piece_pace_genre)"
+            )
         if self.arch == "cnn" and self.lookback - self.cnn_layers * (self.kernel - 1) < 1:
             raise ValueError(
                 f"lookback {self.lookback} is too short for {self.cnn_layers} convolutions "

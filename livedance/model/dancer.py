@@ -12,9 +12,10 @@ import numpy as np
 from livedance.features import FeatureConfig
 from livedance.model import DEFAULT_MODEL
 from livedance.model.checkpoint import Checkpoint, load_checkpoint
+from livedance.model.clock import ROOT_DELTAS, TempoClock
 from livedance.model.config import ModelConfig
 from livedance.model.faststep import FAST_ARCHS, FastState, FastStep
-from livedance.model.poses import RootState, decode_channels, decode_frame
+from livedance.model.poses import RootState, decode_channels, decode_frame, pose_channel_names
 from livedance.model.rig import Rig
 from livedance.model.sampling import (
     ContextState,
@@ -76,6 +77,9 @@ class Dancer:
             context_indices(self.feature_config.names) if cfg.context else np.zeros(0, np.int64)
         )
         self._context: ContextState | None = None
+        self._clock: TempoClock | None = None
+        names = pose_channel_names(self.skeleton)
+        self._root_deltas = np.array([names.index(n) for n in ROOT_DELTAS if n in names], np.int64)
         self._temperature = 1.0
         self._seed = 0
         self.reset()
@@ -108,6 +112,13 @@ class Dancer:
         piece head); if not, seed and temperature change nothing."""
         cfg = self.config
         return cfg.mixtures > 0 or cfg.feedback_noise > 0 or cfg.pieces > 0
+
+    @property
+    def tempo_rate(self) -> float:
+        """How many times a frame the tempo clock steps the model now (``ModelConfig.tempo_follow``,
+        ``livedance.model.clock``): the music's tempo over the training songs' as it reads it,
+        1.0 at their tempo, where it does not follow the genre heard, or without a clock."""
+        return self._clock.rate if self._clock is not None else 1.0
 
     @property
     def temperature(self) -> float:
@@ -154,12 +165,24 @@ class Dancer:
             if cfg.context
             else None
         )
+        w = self.checkpoint.weights
+        self._clock = (
+            TempoClock(
+                w["tempo_template"],
+                w["tempo_genres"],
+                self.feature_config.names,
+                self._fmean,
+                self._fstd,
+            )  # fmt: skip
+            if cfg.tempo_follow
+            else None
+        )
         self.root_state = RootState()
 
     def snapshot(self) -> tuple:
-        """A copy of the stream's model state (the network's state, its draws and music context;
-        not the root's heading and position), for ``restore``."""
-        return self._stream, copy.deepcopy((self.state, self._draws, self._context))
+        """A copy of the stream's model state (the network's state, its draws, music context and
+        tempo clock; not the root's heading and position), for ``restore``."""
+        return self._stream, copy.deepcopy((self.state, self._draws, self._context, self._clock))
 
     def restore(self, snap: tuple) -> None:
         """Go back to a ``snapshot`` of this stream: the frames stepped since leave no trace in
@@ -169,7 +192,7 @@ class Dancer:
         stream, state = snap
         if stream != self._stream:
             return
-        self.state, self._draws, self._context = copy.deepcopy(state)
+        self.state, self._draws, self._context, self._clock = copy.deepcopy(state)
         if isinstance(self.state, FastState):
             self.state.temperature[0] = self._temperature
 
@@ -201,7 +224,12 @@ class Dancer:
             raise ValueError(
                 f"feature frame of shape {tuple(f.shape)}, expected {tuple(self._fmean.shape)}"
             )
-        channels = self._channels(self._step_normalised(self._normalise(f)))  # (P,)
+        x = self._normalise(f)
+        if self._clock is not None:
+            y, rates = self._clock.advance(x[None], self._run_normalised, self._genre_avg)
+            channels = self._rated(self._channels(y), rates)[0]  # (P,)
+        else:
+            channels = self._channels(self._step_normalised(x))
         joints, root, self.root_state = decode_frame(channels, self.skeleton, self.root_state)
         if self.rig is not None:
             joints = self.rig.apply(joints)
@@ -253,12 +281,32 @@ class Dancer:
         can step the model while the next piece of music is still being decoded.
         """
         x = self._normalise(self._check(features))  # (T, F): the same numbers frame by frame
+        if self._clock is not None:
+            y, rates = self._clock.advance(x, self._run_normalised, self._genre_avg)
+            return self._poses(y.reshape(len(x), len(self._pmean)), rates)
+        return self._poses(self._run_normalised(x))
+
+    def _run_normalised(self, x: np.ndarray) -> np.ndarray:
+        """The model stepped over normalised frames (T, F) -> normalised poses (T, P)."""
         if self.fast is not None:
-            y = self.fast.run(x, self.state)
-        else:
-            y = np.stack([self._step_normalised(row) for row in x] or [self._pmean[:0]])
-            y = y.reshape(len(x), len(self._pmean))
-        return self._poses(y)
+            return self.fast.run(x, self.state)
+        y = np.stack([self._step_normalised(row) for row in x] or [self._pmean[:0]])
+        return y.reshape(len(x), len(self._pmean))
+
+    def _genre_avg(self) -> np.ndarray:
+        """The stream's steady genre reading now (G,), for the tempo clock."""
+        if isinstance(self.state, FastState):
+            return self.state.genre_avg
+        return self.state["genre_avg"][0].numpy()
+
+    def _rated(self, channels: np.ndarray, rates: np.ndarray) -> np.ndarray:
+        """Channels (T, P) of frames the tempo clock showed at ``rates`` (T,): the root's change
+        per frame is ``rate`` internal steps' (the same array where every rate is 1)."""
+        if not len(self._root_deltas) or np.all(rates == 1.0):
+            return channels
+        out = channels.copy()
+        out[:, self._root_deltas] *= rates[:, None]
+        return out
 
     def _check(self, features: np.ndarray) -> np.ndarray:
         f = np.asarray(features, dtype=np.float32)
@@ -266,9 +314,14 @@ class Dancer:
             raise ValueError(f"features of shape {f.shape}, expected (T, {len(self._fmean)})")
         return f
 
-    def _poses(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """Normalised model output (T, P) -> joints and root, continuing the root's heading."""
+    def _poses(
+        self, y: np.ndarray, rates: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Normalised model output (T, P) -> joints and root, continuing the root's heading; with
+        the tempo clock's ``rates`` (T,) the root's changes are scaled (``_rated``)."""
         channels = self._channels(y)  # (T, P)
+        if rates is not None:
+            channels = self._rated(channels, rates)
         joints, root, self.root_state = decode_channels(channels, self.skeleton, self.root_state)
         if self.rig is not None:
             joints = self.rig.apply(joints)

@@ -31,6 +31,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from livedance.features import FeatureConfig
+from livedance.model.clock import BINS
 from livedance.model.config import ModelConfig
 from livedance.model.pieces import pace_targets
 from livedance.model.sampling import CONTEXT_TAU, context_indices, context_lags, stream_key
@@ -88,6 +89,8 @@ def weight_shapes(cfg: ModelConfig) -> dict[str, tuple[int, ...]]:
         if cfg.piece_phase:
             shapes.update(piece_phase=(cfg.pieces * cfg.piece_members, 4))
             shapes.update(phase_genres=(cfg.genre_input,))
+        if cfg.tempo_follow:
+            shapes.update(tempo_template=(cfg.genre_input, BINS), tempo_genres=(cfg.genre_input,))
     if cfg.genres:
         shapes.update({"genre_head.weight": (cfg.genres, H), "genre_head.bias": (cfg.genres,)})
     return shapes

@@ -39,6 +39,7 @@ import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
+from livedance.model.clock import BINS
 from livedance.model.config import ARCHS, ModelConfig
 from livedance.model.pieces import draw_piece, fade, pace_targets
 from livedance.model.sampling import (
@@ -227,6 +228,9 @@ class DanceModel(nn.Module):
                 if cfg.piece_phase:  # where in its dance's bar each row starts and ends, and
                     self.register_buffer("piece_phase", torch.zeros(rows, 4))  # ... which genres'
                     self.register_buffer("phase_genres", torch.zeros(cfg.genre_input))  # bars
+                if cfg.tempo_follow:  # each genre's songs' onset repeats, and which read well
+                    self.register_buffer("tempo_template", torch.zeros(cfg.genre_input, BINS))
+                    self.register_buffer("tempo_genres", torch.zeros(cfg.genre_input))
                 if cfg.piece_pace:  # each piece's pace, what a pace is measured with, the data's
                     self.register_buffer("piece_speed", torch.zeros(cfg.pieces))
                     self.register_buffer("pace_weights", torch.zeros(3, cfg.pose_dim))

@@ -33,10 +33,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from livedance.features import FeatureConfig, extract_file
-
-IMPULSES = ("onset", "beat")  # features that mark single frames: each moved to its new frame
-TEMPO = "bpm"  # the feature that is a tempo: scaled with the music
+from livedance.features import IMPULSES, TEMPO, FeatureConfig, extract_file
 
 
 def stretch_features(

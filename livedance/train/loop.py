@@ -79,6 +79,7 @@ from livedance.model.sampling import (
 )
 from livedance.skeleton import Skeleton
 from livedance.train.augment import fresh_starts, level_offsets, stretch_features
+from livedance.train.clock import tempo_tables
 from livedance.train.config import POSE_TERM_WEIGHTS, RunConfig, TrainConfig
 from livedance.train.style import StyleCritic, autocorrelation, joint_speeds
 
@@ -867,6 +868,12 @@ def train_model(
                 )
                 model.piece_phase.copy_(torch.from_numpy(table))
                 model.phase_genres.copy_(torch.from_numpy(bars))  # ... which genres have a bar
+            if model_config.tempo_follow:  # the tempo clock's tables: each genre's songs' repeats
+                clock, followed, _ = tempo_tables(
+                    [s.features for s in train], [s.genre for s in train], FeatureConfig().names
+                )
+                model.tempo_template.copy_(torch.from_numpy(clock))
+                model.tempo_genres.copy_(torch.from_numpy(followed))  # ... which read reliably
         tr, va = with_piece_labels(model, tr), with_piece_labels(model, va)
     val_chunks = fixed_chunks(va, val_len) if val_len >= 2 else None
     model.train()

@@ -1,0 +1,246 @@
+"""The tempo clock (``ModelConfig.tempo_follow``, ``livedance.model.clock``): it reads how much
+faster the music is than the training songs, and steps the model that many times a frame."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from livedance.features import FeatureConfig
+from livedance.model.clock import (
+    AGREE,
+    BINS,
+    HOP,
+    WINDOW,
+    TempoClock,
+    lag_profile,
+    read_rate,
+)
+from livedance.train.clock import template, tempo_tables
+
+NAMES = list(FeatureConfig().names)
+F = len(NAMES)
+ONSET, BEAT, BPM = NAMES.index("onset_strength"), NAMES.index("beat"), NAMES.index("bpm")
+
+
+def pulses(period: float, n: int, seed: int = 0) -> np.ndarray:
+    """An onset strength (n,) with a strong pulse every ``period`` frames, a weaker one every
+    third of it (a waltz's bar and beats), and noise."""
+    t = np.arange(n)
+    rng = np.random.default_rng(seed)
+    bar = np.exp(-(((t % period) / 2.0) ** 2))
+    beat = 0.5 * np.exp(-(((t % (period / 3)) / 2.0) ** 2))
+    return bar + beat + 0.1 * rng.random(n)
+
+
+def test_a_faster_song_reads_as_that_much_faster_at_any_offset_and_scale() -> None:
+    ref = template([pulses(51.0, 3000, seed=s) for s in range(3)])
+    assert ref.shape == (BINS,) and np.linalg.norm(ref) == pytest.approx(1.0)
+    for rate in (0.8, 1.0, 1.25):
+        x = pulses(51.0 / rate, WINDOW, seed=7)
+        got, score = read_rate(ref, lag_profile(x))
+        assert got == pytest.approx(rate, rel=0.03)
+        assert score > 0.8
+        assert read_rate(ref, lag_profile(3.0 * x - 5.0))[0] == got  # an affine map reads alike
+
+
+def test_the_tables_follow_a_genre_of_three_songs_that_agree_and_not_one_of_fewer() -> None:
+    songs, genres = [], []
+    kinds = [("W", 51.0), ("W", 50.0), ("W", 52.0), ("C", 40.0), ("C", 40.5), ("T", 30.0)]
+    for i, (g, period) in enumerate(kinds):
+        f = np.zeros((2500, F), np.float32)
+        f[:, ONSET] = pulses(period, 2500, seed=i)
+        songs.append(f)
+        genres.append(g)
+    tables, followed, share = tempo_tables(songs, genres, NAMES)
+    assert tables.shape == (3, BINS)  # C, T, W: sorted
+    assert list(followed) == [0.0, 0.0, 1.0]  # two cha-chas agree, but two are not a genre
+    assert share[0] > 0.9 and np.isnan(share[1]) and share[2] > 0.9
+
+
+class Counter:
+    """A stand-in for the network, so the clock's arithmetic can be checked exactly: each
+    internal step's pose is [how many steps came before it, the onset strength heard, the beat
+    heard, the tempo heard]."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.heard: list[np.ndarray] = []
+
+    def __call__(self, rows: np.ndarray) -> np.ndarray:
+        out = []
+        for r in rows:
+            out.append([self.n, r[ONSET], r[BEAT], r[BPM]])
+            self.heard.append(r.copy())
+            self.n += 1
+        return np.array(out, np.float32).reshape(len(rows), 4)
+
+
+def clock_at(rate: float) -> TempoClock:
+    """A clock that follows its one genre, with a rate set (as three readings would)."""
+    c = TempoClock(np.zeros((1, BINS)), np.ones(1), NAMES, np.zeros(F), np.ones(F))
+    c.rate = rate
+    return c
+
+
+def frames(n: int) -> np.ndarray:
+    x = np.zeros((n, F), np.float32)
+    x[:, ONSET] = np.arange(n)
+    x[::4, BEAT] = 1.0
+    x[:, BPM] = 1.2
+    return x
+
+
+@pytest.mark.parametrize("rate", [0.8, 1.25, 1.41])
+def test_at_a_rate_the_model_steps_that_often_and_each_frame_is_shown_between_two_steps(rate):
+    c, net = clock_at(rate), Counter()
+    x = frames(HOP - 5)  # within the first stretch: no reading changes the rate
+    y, rates = c.advance(x, net, lambda: np.ones(1))
+    tau = np.maximum(rate * np.arange(1, len(x) + 1) - 1.0, 0)  # frame t at (t + 1) r - 1
+    assert np.all(rates == rate)
+    np.testing.assert_allclose(y[:, 0], tau, atol=1e-5)  # between the steps about it
+    assert net.n == int(np.ceil(tau[-1])) + 1
+    heard = np.array(net.heard)
+    np.testing.assert_allclose(heard[:, BPM], 1.2 / rate, rtol=1e-6)  # the tempo it learnt
+    assert heard[:, BEAT].sum() == x[:, BEAT].sum()  # every beat heard once, none twice
+
+
+def test_at_rate_one_the_model_steps_once_a_frame_and_its_poses_are_shown_as_they_are() -> None:
+    c, net = clock_at(1.0), Counter()
+    x = frames(300)
+    y, rates = c.advance(x, net, lambda: np.ones(1))
+    assert np.all(rates == 1.0) and net.n == 300
+    np.testing.assert_array_equal(y, Counter()(x))
+
+
+def test_a_stream_in_blocks_of_any_size_is_the_stream_frame_by_frame() -> None:
+    rng = np.random.default_rng(3)
+    x = np.zeros((2 * WINDOW, F), np.float32)
+    x[:, ONSET] = pulses(51.0 / 1.25, len(x))
+    x[:, BEAT] = rng.random(len(x)) < 0.1
+    ref = template([pulses(51.0, 3000, seed=s) for s in range(3)])[None]
+
+    def stream(blocks):
+        c, net = TempoClock(ref, np.ones(1), NAMES, np.zeros(F), np.ones(F)), Counter()
+        ys, t = [], 0
+        for b in blocks:  # an empty block gives no frames
+            ys.append(c.advance(x[t : t + b], net, lambda: np.ones(1))[0])
+            t += b
+        return np.concatenate(ys), c
+
+    whole, c = stream([len(x)])
+    assert c.rate == pytest.approx(1.25, rel=0.03)  # read, three readings agreeing
+    one, _ = stream([1] * len(x))
+    np.testing.assert_array_equal(whole, one)
+    ends = np.unique(np.cumsum(rng.integers(1, 97, 40)).clip(0, len(x)))
+    some, _ = stream(np.diff(np.concatenate([[0], ends, [len(x)]])).tolist())
+    np.testing.assert_array_equal(whole, some)
+
+
+def test_the_rate_moves_only_where_readings_agree_and_not_for_a_genre_in_doubt_or_not_followed():
+    ref = template([pulses(51.0, 3000, seed=s) for s in range(3)])
+    tables = np.stack([ref, ref, ref])
+    fast = np.zeros((WINDOW + HOP * (AGREE + 1), F), np.float32)
+    fast[:, ONSET] = pulses(51.0 / 1.25, len(fast))
+    waltz = np.array([0.1, 0.2, 0.7])  # the steady reading names the followed genre clearly
+    c = TempoClock(tables, np.array([0.0, 0.0, 1.0]), NAMES, np.zeros(F), np.ones(F))
+    c.advance(fast[: WINDOW + HOP * (AGREE - 1)], Counter(), lambda: waltz)
+    assert c.rate == 1.0  # two readings: not yet
+    c.advance(fast[WINDOW + HOP * (AGREE - 1) :], Counter(), lambda: waltz)
+    assert c.rate == pytest.approx(1.25, rel=0.03)
+    c.advance(fast[-HOP:], Counter(), lambda: np.array([0.3, 0.3, 0.4]))
+    assert c.rate == 1.0  # the followed genre named, but in doubt (as after a change of song)
+    c.advance(fast[-HOP * AGREE :], Counter(), lambda: waltz)
+    assert c.rate == pytest.approx(1.25, rel=0.03)  # three readings again
+    c.advance(fast[-HOP:], Counter(), lambda: np.array([0.0, 0.9, 0.1]))
+    assert c.rate == 1.0  # the genre heard is not followed: back to its own pace
+
+
+# the shipped model: the clock in the Dancer, live and offline alike
+
+
+@pytest.fixture(scope="module")
+def waltz(dwm_dir):
+    """The shipped model's checkpoint, its form without the clock, and a held-out waltz whose
+    music the clock reads at the training tempo (DANCE_W_12, a test song)."""
+    import dataclasses
+
+    from livedance.eval.harness import load_split
+    from livedance.model import SAMPLING_MODEL
+    from livedance.model.checkpoint import load_checkpoint
+
+    if not SAMPLING_MODEL.is_file():
+        pytest.skip("shipped model not present")
+    ck = load_checkpoint(SAMPLING_MODEL, reader="numpy")
+    off = dataclasses.replace(
+        ck, config=dataclasses.replace(ck.config, tempo_follow=0.0),
+        weights={k: v for k, v in ck.weights.items() if k not in ("tempo_template", "tempo_genres")},
+    )  # fmt: skip
+    split, test = load_split(str(dwm_dir), "test")
+    song = next(s for s in [*split.val, *test] if s.name == "DANCE_W_12")
+    return ck, off, song
+
+
+def slower(song, rate: float = 0.8) -> np.ndarray:
+    from livedance.train.augment import stretch_features
+
+    return stretch_features(song.features, rate, NAMES, np.zeros(F), np.ones(F))
+
+
+def test_the_shipped_model_dances_a_waltz_played_slower_slower(waltz) -> None:
+    """Played 0.8 times as fast, the held-out waltz is read at about 0.8 once three readings
+    agree (30 s in), and from then on the dance goes through its bar about 0.8 times as often
+    as the same model's without the clock, which dances it at the training tempo."""
+    from livedance.eval.metrics import joint_speed
+    from livedance.model.dancer import Dancer
+    from livedance.model.pieces import peak_per_minute
+
+    ck, off, song = waltz
+    assert ck.config.tempo_follow > 0
+    f = slower(song)
+    on = Dancer(ck)
+    on.reset(0)
+    joints, _ = on.run(f)
+    rate = on.tempo_rate
+    assert rate == pytest.approx(0.8, rel=0.04)
+    late = slice(WINDOW + HOP * (AGREE - 1), None)
+    bar_on = peak_per_minute(joint_speed(joints[late], 25.0), 25.0, 15, 40)
+    bar_off = peak_per_minute(joint_speed(Dancer(off).generate(f)[0][late], 25.0), 25.0, 15, 40)
+    assert bar_on / bar_off == pytest.approx(0.8, abs=0.06), (bar_on, bar_off)
+
+
+def test_where_the_clock_reads_the_training_tempo_the_dance_is_the_model_own(waltz) -> None:
+    from livedance.model.dancer import Dancer
+
+    ck, off, song = waltz
+    on = Dancer(ck)
+    a = on.generate(song.features, seed=3)
+    assert on.tempo_rate == 1.0 and on._clock.steps == len(song.features)
+    b = Dancer(off).generate(song.features, seed=3)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+
+
+def test_live_steps_and_an_offline_run_dance_the_same_while_the_clock_follows(waltz) -> None:
+    """Frame by frame (``Dancer.step``, as live) and in blocks (``Dancer.run``, as replay) the
+    clock steps the model alike, bit for bit, and a snapshot taken back leaves no trace."""
+    from livedance.model.dancer import Dancer
+
+    ck, _, song = waltz
+    f = slower(song)[:900]
+    live = Dancer(ck)
+    live.reset(1)
+    steps = [live.step(row) for row in f]
+    assert live.tempo_rate != 1.0  # it follows by the end
+    offline = Dancer(ck)
+    offline.reset(1)
+    joints, root = offline.run(f[:450])
+    snap, heading = offline.snapshot(), offline.root_state
+    offline.run(f[450:600])
+    offline.restore(snap)  # the model and its clock (the root goes on where it is: set it back)
+    offline.root_state = heading
+    more, more_root = offline.run(f[450:])
+    np.testing.assert_array_equal(np.stack([j for j, _ in steps]), np.concatenate([joints, more]))
+    np.testing.assert_array_equal(
+        np.stack([r for _, r in steps]), np.concatenate([root, more_root])
+    )
