@@ -143,6 +143,12 @@ def test_the_rate_moves_only_where_readings_agree_and_not_for_a_genre_in_doubt_o
     fast = np.zeros((WINDOW + HOP * (AGREE + 1), F), np.float32)
     fast[:, ONSET] = pulses(51.0 / 1.25, len(fast))
     waltz = np.array([0.1, 0.2, 0.7])  # the steady reading names the followed genre clearly
+    near = np.zeros_like(fast)
+    near[:, ONSET] = pulses(51.0 / 1.05, len(near))
+    c = TempoClock(tables, np.array([0.0, 0.0, 1.0]), NAMES, np.zeros(F), np.ones(F))
+    c.advance(near, Counter(), lambda: waltz)
+    assert c.readings and all(v == pytest.approx(1.05, rel=0.03) for v in c.readings)
+    assert c.rate == 1.0  # read, but within the training waltzes' own spread: danced at 1
     c = TempoClock(tables, np.array([0.0, 0.0, 1.0]), NAMES, np.zeros(F), np.ones(F))
     c.advance(fast[: WINDOW + HOP * (AGREE - 1)], Counter(), lambda: waltz)
     assert c.rate == 1.0  # two readings: not yet

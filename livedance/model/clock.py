@@ -50,7 +50,7 @@ HOP = 125  # frames (5 s) between readings
 LAG_MIN, LAG_MAX, BINS = 5, 200, 240  # the log-lag axis: 0.2-8 s, 240 points
 MAX_RATE = 1.45  # the fastest rate read (and 1 / it the slowest)
 AGREE, AGREE_TOL = 3, 0.05  # readings that must agree, and how closely, before the rate moves
-DEAD = 0.05  # a rate within this of 1 is danced at 1
+DEAD = 0.07  # a rate within this of 1 is danced at 1: the training waltzes' own bars spread 0.93-1.04x of their median
 MIN_SCORE = 0.5  # the least correlation of a reading that counts
 MIN_SHARE = 0.5  # the least share of the steady genre reading its genre must have
 RELIABLE = 0.75  # the least share of training windows read right for a genre to be followed
@@ -59,6 +59,8 @@ ROOT_DELTAS = ("root_dx", "root_dz", "root_dyaw")  # channels that are changes p
 _LOGLAG = np.exp(np.linspace(np.log(LAG_MIN), np.log(LAG_MAX), BINS))
 _STEP = float(np.log(LAG_MAX / LAG_MIN) / (BINS - 1))  # log-lag per bin
 SHIFTS = int(round(np.log(MAX_RATE) / _STEP))  # bins searched either way
+_ONE = np.ones(1)
+_ONE.flags.writeable = False
 
 
 def lag_profile(x: np.ndarray) -> np.ndarray:
@@ -112,6 +114,18 @@ def read_rate(template: np.ndarray, profile: np.ndarray) -> tuple[float, float]:
     return float(np.exp(-(k - SHIFTS) * _STEP)), 0.0 if edge else float(sc[k])
 
 
+_warm = False
+
+
+def _warm_up() -> None:
+    """One reading of nothing: numpy's first FFT and correlation in a process take milliseconds,
+    which a live stream's first reading would otherwise pay."""
+    global _warm
+    if not _warm:
+        read_rate(np.zeros(BINS), lag_profile(np.arange(WINDOW, dtype=np.float64)))
+        _warm = True
+
+
 class TempoClock:
     """One stream's tempo clock (see the module docstring): its onset-strength ring, readings,
     rate, internal time and the last internal poses. ``advance`` runs frames through it."""
@@ -141,6 +155,7 @@ class TempoClock:
         self.steps = 0  # internal steps taken
         self.last: np.ndarray | None = None  # the last two internal poses (2, P), newest last
         self.pending: np.ndarray | None = None  # impulses of frames not heard yet (normalised)
+        _warm_up()
 
     def _read(self, genre_avg: np.ndarray) -> None:
         """A reading of the last ``WINDOW`` frames, with the genre the steady reading names;
@@ -190,6 +205,20 @@ class TempoClock:
         ``step`` runs the model over normalised internal frames (n, F) -> (n, P); ``genre_avg``
         gives the stream's steady genre reading now."""
         T = len(x)
+        if (  # a live step at the model's own pace, no reading due: the shortest path
+            T == 1
+            and self.rate == 1.0
+            and self.pending is None
+            and self.steps == self.tau + 1
+            and (self.seen < FIRST or self.seen % HOP)
+        ):
+            self.ring[self.seen % WINDOW] = x[0, self._col]
+            self.seen += 1
+            y = step(x)
+            self._keep(y)
+            self.tau += 1
+            self.steps += 1
+            return y, _ONE
         poses: list[np.ndarray] = []
         rates = np.empty(T, np.float64)
         t = 0
@@ -252,6 +281,10 @@ class TempoClock:
 
     def _keep(self, y: np.ndarray) -> None:
         """Keep the last two internal poses (the first twice at a stream's start)."""
+        if self.last is not None and len(y) == 1:  # a live step: in place
+            self.last[0] = self.last[1]
+            self.last[1] = y[0]
+            return
         older = self.last if self.last is not None else y[:1]
         self.last = np.concatenate([older, y])[-2:].copy()
 

@@ -302,7 +302,7 @@ class Dancer:
     def _rated(self, channels: np.ndarray, rates: np.ndarray) -> np.ndarray:
         """Channels (T, P) of frames the tempo clock showed at ``rates`` (T,): the root's change
         per frame is ``rate`` internal steps' (the same array where every rate is 1)."""
-        if not len(self._root_deltas) or np.all(rates == 1.0):
+        if not len(self._root_deltas) or (rates == 1.0).all():
             return channels
         out = channels.copy()
         out[:, self._root_deltas] *= rates[:, None]
