@@ -26,13 +26,19 @@ waltz of the data, each from the first 10 s on:
    10 s in and from 30 s in (when the tempo clock, ``livedance.model.clock``, can first have
    read the rate: three readings of 20 s, 5 s apart), and the share of the frames on which the
    clock steps the model at another rate than 1.
+6. **The music itself played faster or slower** (the held-out waltzes' whole audio files, seed
+   0): each song's audio played 0.8, 1 and 1.25 times as fast at its pitch
+   (``audio.stretch.tempo_changed``, libavfilter's atempo, as a DJ's tempo control), then
+   through the streaming feature extractor at the live hop, as a microphone's music: the share
+   of the frames on which the tempo clock steps the model off 1 and its median rate there, and
+   the generated bar from 30 s in against that at 1.
 5. **Can the music tell the bar?** (every waltz of the data, no model): the strongest repeat of
    a music feature (the loudness, ``log_rms``, and the onset strength) between 20 and 40 per
    minute, over the song from 10 s in and over 20-s windows every 10 s, against the real
    dance's bar: on how many songs, and in what share of the windows, it is within 3%. A dance
    that follows the music's tempo needs a clock that does.
 
-About a minute on two cores with three seeds. Bad input gets one ``livedance: error:`` line and
+About two minutes on two cores with three seeds. Bad input gets one ``livedance: error:`` line and
 exit code 2.
 """
 
@@ -46,11 +52,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from livedance.audio.decode import load_audio, mixdown  # noqa: E402
+from livedance.audio.stretch import tempo_changed  # noqa: E402
 from livedance.cli.main import Parser  # noqa: E402
 from livedance.errors import LivedanceError  # noqa: E402
 from livedance.eval import metrics  # noqa: E402
 from livedance.eval.harness import load_split  # noqa: E402
-from livedance.features import FeatureConfig  # noqa: E402
+from livedance.features import FeatureConfig, FeatureExtractor  # noqa: E402
 from livedance.model import pieces  # noqa: E402
 from livedance.model.checkpoint import load_checkpoint  # noqa: E402
 from livedance.model.clock import AGREE, HOP, WINDOW  # noqa: E402
@@ -155,6 +163,22 @@ def clocked(dancer, features: np.ndarray, seed: int) -> tuple[np.ndarray, np.nda
         joints.append(dancer.run(features[a : a + HOP])[0])
         rates += [dancer.tempo_rate] * len(joints[-1])
     return np.concatenate(joints), np.array(rates)
+
+
+def heard_at(
+    path: str | Path, speed: float, config: FeatureConfig, seconds: float | None = None
+) -> np.ndarray:
+    """Measurement 6: the features (T, F) of the audio file ``path`` (its first ``seconds``, or
+    all of it) played ``speed`` times as fast at its pitch, through the streaming extractor at
+    the live hop, as a microphone's."""
+    x, rate = load_audio(path, duration=seconds)
+    mono = mixdown(x)
+    if speed != 1.0:
+        mono = tempo_changed(mono, rate, speed)
+    ex = FeatureExtractor(config, rate)
+    block = int(0.2 * rate)
+    frames = [ex.push(mono[a : a + block]) for a in range(0, len(mono), block)]
+    return np.concatenate(frames + [ex.flush()])
 
 
 def train_phases(train: list, fps: float) -> tuple[list[np.ndarray], np.ndarray]:
@@ -277,6 +301,22 @@ def study(model_path: str, data: str, seeds: int, log=print) -> dict:
             f"{out['stretched_late'][rate]:.3f} ({out['late_songs'][rate]} of {len(held)} songs);"
             f" the clock off 1 on {len(moved) / max(len(on), 1):.0%} of the frames{at} "
             f"(a dance that follows: {rate:g})")  # fmt: skip
+    log("\n6. the music itself played faster or slower (each held-out waltz's audio file, seed 0, "
+        "through the live extractor): the frames the clock steps off 1 (its median rate there), "
+        f"and the generated bar from {LOCKED / fps:.0f} s in against that at 1")  # fmt: skip
+    out["heard"] = {}
+    for s in held:
+        cells, bar1 = [], None
+        for speed in (1.0, *RATES):
+            feats = heard_at(Path(data) / s.name / "audio.mp3", speed, dancer.feature_config)
+            joints, rates = clocked(dancer, feats, 0)
+            bar = peak_per_minute(metrics.joint_speed(joints, fps)[LOCKED:], fps)
+            bar1 = bar if speed == 1.0 else bar1
+            moved = rates[rates != 1.0]
+            out["heard"][s.name, speed] = (len(moved) / len(rates), bar / bar1)
+            at = f" at {np.median(moved):.3f}" if len(moved) else ""
+            cells.append(f"{speed:g}: {len(moved) / len(rates):.0%}{at}, bar {bar / bar1:.2f}")
+        log(f"   {s.name}: " + "; ".join(cells))
     waltzes = [s for s in train + list(split.val) + list(test) if s.genre == "W"]
     log(f"\n5. can the music tell the bar? the strongest repeat of a music feature in the bar band "
         f"against the real dance's bar, within {MUSIC_BAR_TOLERANCE:.0%}, over all "

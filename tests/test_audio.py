@@ -89,3 +89,24 @@ def test_large_blocks_are_the_codec_frames_joined(tmp_path, song, span):
         assert len(large) < len(frames) and all(b.dtype == np.float32 for b in large)
         assert all(len(b) >= 0.2 * 44100 for b in large[:-1])
         np.testing.assert_array_equal(np.concatenate(large), np.concatenate(frames))
+
+
+def test_a_tempo_change_keeps_the_pitch_and_scales_the_length() -> None:
+    from livedance.audio.stretch import tempo_changed
+
+    sr = 22050
+    t = np.arange(4 * sr) / sr
+    tone = (0.5 * np.sin(2 * np.pi * 440.0 * t)).astype(np.float32)
+    tone *= (np.sin(2 * np.pi * 2.0 * t) > 0).astype(np.float32)  # on and off, twice a second
+    for speed in (0.8, 1.25):
+        out = tempo_changed(tone, sr, speed)
+        assert len(out) == pytest.approx(len(tone) / speed, rel=0.02)
+        spec = np.abs(np.fft.rfft(out))
+        assert np.fft.rfftfreq(len(out), 1 / sr)[np.argmax(spec)] == pytest.approx(440.0, abs=2.0)
+        hop = sr // 100  # the loudness every 10 ms
+        env = np.abs(out[: len(out) // hop * hop]).reshape(-1, hop).mean(axis=1)
+        spec_env = np.abs(np.fft.rfft(env - env.mean(), 8 * len(env)))
+        freq = np.fft.rfftfreq(8 * len(env), 0.01)[np.argmax(spec_env)]
+        assert freq == pytest.approx(2.0 * speed, rel=0.1)  # on and off speed times as often
+    with pytest.raises(AudioError, match="outside 0.5..2"):
+        tempo_changed(tone, sr, 3.0)

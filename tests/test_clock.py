@@ -250,3 +250,32 @@ def test_live_steps_and_an_offline_run_dance_the_same_while_the_clock_follows(wa
     np.testing.assert_array_equal(
         np.stack([r for _, r in steps]), np.concatenate([root, more_root])
     )
+
+
+def test_a_waltz_played_slower_at_its_pitch_through_the_live_extractor_is_danced_slower(
+    waltz, dwm_dir
+):
+    """End to end, as a microphone hears a DJ slow a song down: DANCE_W_12's first 80 s played
+    0.8 times as fast at its pitch (libavfilter's atempo) and through the streaming extractor at
+    the live hop; the clock reads about 0.8 by the end. At its own tempo it stays at 1."""
+    import importlib.util
+
+    from helpers import REPO
+
+    from livedance.model.dancer import Dancer
+
+    spec = importlib.util.spec_from_file_location("tempo_study", REPO / "models/tempo_study.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    ck, _, song = waltz
+    path = dwm_dir / song.name / "audio.mp3"
+    dancer = Dancer(ck)
+    rates = {}
+    for speed in (1.0, 0.8):
+        feats = study.heard_at(path, speed, dancer.feature_config, seconds=80.0)
+        assert len(feats) == pytest.approx(80.0 * 25.0 / speed, rel=0.01)
+        _, r = study.clocked(dancer, feats, 0)
+        rates[speed] = r
+    assert np.all(rates[1.0] == 1.0)
+    assert rates[0.8][-1] == pytest.approx(0.8, rel=0.03)
+    assert np.mean(rates[0.8] != 1.0) > 0.5  # from 30 s in, of the 100 s
