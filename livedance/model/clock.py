@@ -12,7 +12,8 @@ strength, and steps the model that many times as often:
   curve of the genre heard (``read_rate``: the correlation over the overlap, shifts within
   ``MAX_RATE``). Training stores one curve per genre (``tempo_template``) and which genres read
   reliably (``tempo_genres``: the share of training windows a leave-one-song-out curve reads
-  within 5% of their rate, at 0.8, 1 and 1.25 times the speed, at least ``RELIABLE``).
+  within 5% of their rate, at 0.8, 1 and 1.25 times the speed, at least ``RELIABLE``, and at
+  least three training songs: ``train.clock.tempo_tables``; the waltz).
 - **What it believes.** A reading counts where the steady genre reading names a genre that
   reads reliably, with at least ``MIN_SHARE`` of the reading (not in doubt, as in the seconds
   after a change of song, when the window holds both songs), and the match scores at least
