@@ -279,3 +279,28 @@ def test_a_waltz_played_slower_at_its_pitch_through_the_live_extractor_is_danced
     assert np.all(rates[1.0] == 1.0)
     assert rates[0.8][-1] == pytest.approx(0.8, rel=0.03)
     assert np.mean(rates[0.8] != 1.0) > 0.5  # from 30 s in, of the 100 s
+
+
+def test_told_not_to_follow_the_dancer_keeps_the_training_tempo(waltz) -> None:
+    """``Dancer.tempo_follow = False`` (``--no-tempo-follow`` of live, play and replay) dances a
+    slowed waltz as the same checkpoint without a clock does, from the next stream on."""
+    from livedance.cli.main import build_parser
+    from livedance.cli.options import apply_config, show_options
+    from livedance.model.dancer import Dancer
+
+    ck, off, song = waltz
+    f = slower(song)[:1000]
+    dancer = Dancer(ck)
+    assert dancer.tempo_follow
+    dancer.tempo_follow = False
+    a = dancer.generate(f, seed=2)[0]  # generate starts a new stream
+    np.testing.assert_array_equal(a, Dancer(off).generate(f, seed=2)[0])
+    assert dancer.tempo_rate == 1.0
+    for command in ("live", "play"):
+        song_arg = ["song.mp3"] if command == "play" else []
+        for flags, follow in ((["--no-tempo-follow"], False), ([], True)):
+            args = build_parser(command).parse_args([command, *song_arg, *flags])
+            apply_config(args, None)  # the defaults a live config file would leave
+            assert show_options(args)["tempo_follow"] is follow
+    replay = build_parser("replay").parse_args(["replay", "song.mp3", "--no-tempo-follow"])
+    assert replay.tempo_follow is False

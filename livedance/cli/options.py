@@ -239,10 +239,18 @@ def add_temperature(p: argparse.ArgumentParser) -> None:
                    "is calmer, 0 deterministic; no effect on deterministic models)")  # fmt: skip
 
 
+def add_tempo_follow(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-tempo-follow", dest="tempo_follow", action="store_false",
+                   help="the tempo clock off: dance at the training songs' tempo even where a "
+                   "waltz is played faster or slower (the default model follows such a waltz "
+                   "once it has heard it for 30 s)")  # fmt: skip
+
+
 def add_sampling(p: argparse.ArgumentParser) -> None:
-    """``--temperature T`` and ``--seed N`` of a sampling model."""
+    """``--temperature T``, ``--seed N`` and ``--no-tempo-follow`` of a sampling model."""
     add_temperature(p)
     add_seed(p, "the dance's random draws")
+    add_tempo_follow(p)
 
 
 def add_quiet(p: argparse.ArgumentParser, what: str = "no progress bar") -> None:
@@ -365,6 +373,7 @@ def show_options(args: argparse.Namespace) -> dict:
         "floor": getattr(args, "floor", True),
         "background": getattr(args, "background", None),
         "fullscreen": bool(getattr(args, "fullscreen", False)),
+        "tempo_follow": bool(getattr(args, "tempo_follow", True)),
         "monitor": getattr(args, "monitor", None),
     }
 

@@ -11,6 +11,7 @@ from livedance.cli.options import (
     add_size,
     add_span,
     add_temperature,
+    add_tempo_follow,
     add_view,
     number_type,
 )
@@ -53,6 +54,7 @@ def _replay_one(args: argparse.Namespace, song) -> int:
         check_video_path(video, transparent=view["background"] == "transparent")
     dancer = load_dancer(args.model or DEFAULT_MODEL)
     dancer.temperature = args.temperature
+    dancer.tempo_follow = args.tempo_follow
     rep = replay_song(song, dancer, start=args.start, duration=args.duration, seed=args.seed,
                       progress=not args.quiet)  # fmt: skip
     written = write_outputs(rep, dancer, out, video, size, progress=not args.quiet, view=view)
@@ -80,7 +82,8 @@ def _replay_batch(args: argparse.Namespace, songs) -> int:
     load_checkpoint(model, reader="numpy")  # an unusable model is one error, not one per song
     items = replay_many(
         songs, model, out_dir, fmt=args.format or "npz", videos=args.videos,
-        size=even_size(args.size), seed=args.seed, temperature=args.temperature, start=args.start, duration=args.duration,
+        size=even_size(args.size), seed=args.seed, temperature=args.temperature,
+        tempo_follow=args.tempo_follow, start=args.start, duration=args.duration,
         jobs=args.jobs, progress=not args.quiet,
     )  # fmt: skip
     done = [i for i in items if not i.error]
@@ -120,5 +123,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_view(p)
     add_seed(p, "the dance's random draws")
     add_temperature(p)
+    add_tempo_follow(p)
     add_quiet(p)
     p.set_defaults(func=cmd_replay)

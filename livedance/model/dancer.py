@@ -78,6 +78,7 @@ class Dancer:
         )
         self._context: ContextState | None = None
         self._clock: TempoClock | None = None
+        self._follow = True  # the tempo clock on where the model has one (tempo_follow)
         names = pose_channel_names(self.skeleton)
         self._root_deltas = np.array([names.index(n) for n in ROOT_DELTAS if n in names], np.int64)
         self._temperature = 1.0
@@ -119,6 +120,17 @@ class Dancer:
         ``livedance.model.clock``): the music's tempo over the training songs' as it reads it,
         1.0 at their tempo, where it does not follow the genre heard, or without a clock."""
         return self._clock.rate if self._clock is not None else 1.0
+
+    @property
+    def tempo_follow(self) -> bool:
+        """Whether the dance follows the music's tempo where the model has a tempo clock
+        (``ModelConfig.tempo_follow``; default True). False dances at the training songs' tempo.
+        Takes effect at the next ``reset`` (a new stream)."""
+        return self._follow
+
+    @tempo_follow.setter
+    def tempo_follow(self, value: bool) -> None:
+        self._follow = bool(value)
 
     @property
     def temperature(self) -> float:
@@ -174,7 +186,7 @@ class Dancer:
                 self._fmean,
                 self._fstd,
             )  # fmt: skip
-            if cfg.tempo_follow
+            if cfg.tempo_follow and self._follow
             else None
         )
         self.root_state = RootState()

@@ -274,12 +274,13 @@ def batch_outputs(song: Path, out_dir: Path, fmt: str, videos: bool) -> tuple[Pa
 _worker_dancer = None
 
 
-def _batch_init(model: str, temperature: float = 1.0) -> None:
+def _batch_init(model: str, temperature: float = 1.0, tempo_follow: bool = True) -> None:
     global _worker_dancer
     from livedance.model.dancer import load_dancer
 
     _worker_dancer = load_dancer(model)
     _worker_dancer.temperature = temperature
+    _worker_dancer.tempo_follow = tempo_follow
 
 
 def _batch_one(args: tuple) -> BatchItem:
@@ -306,6 +307,7 @@ def replay_many(
     size: tuple[int, int] = (640, 360),
     seed: int = 0,
     temperature: float = 1.0,
+    tempo_follow: bool = True,
     start: float = 0.0,
     duration: float | None = None,
     jobs: int = 1,
@@ -337,14 +339,14 @@ def replay_many(
     items: list[BatchItem] = []
     try:
         if jobs <= 1:
-            _batch_init(str(model), temperature)
+            _batch_init(str(model), temperature, tempo_follow)
             results = map(_batch_one, tasks)
             pool = None
         else:
             # spawn, not fork: the parent already runs threads (numba, torch, tqdm)
             ctx = multiprocessing.get_context("spawn")
             pool = ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_batch_init,
-                                       initargs=(str(model), temperature))  # fmt: skip
+                                       initargs=(str(model), temperature, tempo_follow))  # fmt: skip
             results = pool.map(_batch_one, tasks)
         for item in results:
             items.append(item)

@@ -628,6 +628,7 @@ class SessionOptions:
     vmc_smoothing: bool = False  # One-Euro smoothing of the VMC bone rotations
     seed: int = 0  # seed of a sampling model's draws (the same seed, the same dance)
     temperature: float = 1.0  # sampling temperature (0: calm and deterministic)
+    tempo_follow: bool = True  # the dance follows the music's tempo (a model with a tempo clock)
     control_port: int | None = None  # OSC control input on 127.0.0.1 (run.control); None: none
     gate_db: float | None = None  # rest in silence below this input level (run.gate); None: off
     gain_db: float = 0.0  # input gain before the features (quiet inputs)
@@ -712,6 +713,7 @@ def run_session(
     model_path = Path(opts.model or DEFAULT_MODEL)
     dancer = load_dancer(model_path)
     dancer.temperature = opts.temperature
+    dancer.tempo_follow = opts.tempo_follow
     dancer.reset(opts.seed)  # Session.start's reset() keeps this seed
     source = renderer = session = control = None
     sinks: list[Sink] = []
