@@ -206,25 +206,15 @@ class TempoClock:
         ``step`` runs the model over normalised internal frames (n, F) -> (n, P); ``genre_avg``
         gives the stream's steady genre reading now."""
         T = len(x)
-        if (  # a live step at the model's own pace, no reading due: the shortest path
-            T == 1
-            and self.rate == 1.0
-            and self.pending is None
-            and self.steps == self.tau + 1
-            and (self.seen < FIRST or self.seen % HOP)
-        ):
+        if T == 1 and not self._reading_due() and self._at_own_pace():  # a live step: shortest
             self.ring[self.seen % WINDOW] = x[0, self._col]
             self.seen += 1
-            y = step(x)
-            self._keep(y)
-            self.tau += 1
-            self.steps += 1
-            return y, _ONE
+            return self._own_pace(x, step), _ONE
         poses: list[np.ndarray] = []
         rates = np.empty(T, np.float64)
         t = 0
         while t < T:
-            if self.seen >= FIRST and self.seen % HOP == 0:
+            if self._reading_due():
                 self._read(np.asarray(genre_avg(), np.float64).reshape(-1))
             end = min(T, t + HOP - self.seen % HOP)  # the frames up to the next reading
             seg = x[t:end]
@@ -238,17 +228,29 @@ class TempoClock:
             return np.zeros((0, 0 if self.last is None else self.last.shape[1]), np.float32), rates
         return np.concatenate(poses), rates
 
+    def _reading_due(self) -> bool:
+        """Whether a reading comes before the next frame."""
+        return self.seen >= FIRST and self.seen % HOP == 0
+
+    def _at_own_pace(self) -> bool:
+        """Rate 1, on the whole frames, nothing pending: the next frames are one step each."""
+        return self.rate == 1.0 and self.pending is None and self.steps == self.tau + 1
+
+    def _own_pace(self, seg: np.ndarray, step: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """The model's own stepping of frames ``seg`` (n, F): one step a frame, shown as it is."""
+        y = step(seg)
+        self._keep(y)
+        self.tau += len(seg)
+        self.steps += len(seg)
+        return y
+
     def _segment(self, seg: np.ndarray, step: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
         """The poses of frames ``seg`` (n, F) at the clock's rate."""
         r = self.rate
         if r == 1.0 and not float(self.tau).is_integer():
             self.tau = float(np.floor(self.tau))  # back on the whole frames: one shorter step
-        if r == 1.0 and self.pending is None and self.steps == self.tau + 1:
-            y = step(seg)  # the model's own stepping: one step a frame, nothing in between
-            self._keep(y)
-            self.tau += len(seg)
-            self.steps += len(seg)
-            return y
+        if self._at_own_pace():
+            return self._own_pace(seg, step)
         heard, shown = [], []
         tau, steps = self.tau, self.steps
         for i in range(len(seg)):

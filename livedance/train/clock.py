@@ -24,10 +24,16 @@ def song_windows(x: np.ndarray) -> list[np.ndarray]:
     return [x[a : a + WINDOW] for a in range(SKIP, len(x) - WINDOW + 1, HOP)]
 
 
-def template(songs: Sequence[np.ndarray]) -> np.ndarray:
-    """(BINS,) float64: the mean ``lag_profile`` of the windows of ``songs`` (onset strengths),
-    of unit length (zeros where there are none)."""
-    profiles = [lag_profile(w) for x in songs for w in song_windows(x)]
+def song_profiles(x: np.ndarray) -> list[np.ndarray]:
+    """The ``lag_profile`` of each of ``song_windows(x)``."""
+    return [lag_profile(w) for w in song_windows(x)]
+
+
+def template(songs: Sequence[np.ndarray], profiles: list[np.ndarray] | None = None) -> np.ndarray:
+    """(BINS,) float64: the mean ``lag_profile`` of the windows of ``songs`` (onset strengths;
+    or of ``profiles``, already taken), of unit length (zeros where there are none)."""
+    if profiles is None:
+        profiles = [p for x in songs for p in song_profiles(x)]
     if not profiles:
         return np.zeros(BINS)
     t = np.mean(profiles, axis=0)
@@ -55,12 +61,13 @@ def tempo_tables(
     share = np.full(len(order), np.nan)
     for gi, g in enumerate(order):
         mine = [i for i, code in enumerate(genres) if code == g]
-        tables[gi] = template([onset[i] for i in mine])
+        profiles = {i: song_profiles(onset[i]) for i in mine}  # each song's, taken once
+        tables[gi] = template([], [p for i in mine for p in profiles[i]])
         if len(mine) < 2:
             continue
         right = []
         for i in mine:
-            others = template([onset[j] for j in mine if j != i])
+            others = template([], [p for j in mine if j != i for p in profiles[j]])
             for rate in RATES:
                 x = stretch_features(features[i], rate, names, *flat)[:, col]
                 for w in song_windows(np.asarray(x, np.float64)):
@@ -74,4 +81,13 @@ def tempo_tables(
     return tables, reliable, share
 
 
-__all__ = ["MIN_SONGS", "RATES", "SKIP", "TOLERANCE", "song_windows", "template", "tempo_tables"]
+__all__ = [
+    "MIN_SONGS",
+    "RATES",
+    "SKIP",
+    "TOLERANCE",
+    "song_profiles",
+    "song_windows",
+    "template",
+    "tempo_tables",
+]
