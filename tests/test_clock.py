@@ -304,3 +304,54 @@ def test_told_not_to_follow_the_dancer_keeps_the_training_tempo(waltz) -> None:
             assert show_options(args)["tempo_follow"] is follow
     replay = build_parser("replay").parse_args(["replay", "song.mp3", "--no-tempo-follow"])
     assert replay.tempo_follow is False
+
+
+def test_the_session_sends_the_rate_and_the_genre_the_dancer_follows(waltz) -> None:
+    """Over OSC, frame by frame through the session's hooks (as ``live`` and ``play``): the tempo
+    clock's rate and the genre the steady reading names (``/livedance/dancer``), with the genre
+    names beside the meta (``/livedance/genres``): a slowed waltz is sent as a waltz danced at
+    about 0.8 once the clock follows, and at 1 before."""
+    import time
+
+    from helpers import UdpCollector
+
+    from livedance.model.dancer import Dancer
+    from livedance.run.hooks import PoseChain, build_hooks, genre_names
+    from livedance.run.session import SessionOptions
+    from livedance.sinks.osc import OscSender, OscTarget
+
+    ck, _, song = waltz
+    f = slower(song)[:900]
+    dancer = Dancer(ck)
+    dancer.reset(1)
+    rx = UdpCollector()
+    try:
+        with OscSender([OscTarget("127.0.0.1", rx.port)], dancer.skeleton, dancer.fps,
+                       genres=genre_names(dancer)) as sender:  # fmt: skip
+            chain = PoseChain(dancer, build_hooks(SessionOptions(), dancer, [sender]))
+            sender.send_meta()
+            for k, row in enumerate(f):
+                joints, root, _ = chain(k, row)
+                sender.send_frame(k, k / dancer.fps, joints, root)
+                if k % 100 == 0:
+                    time.sleep(0.01)  # the receiver's thread keeps up
+            time.sleep(0.3)
+        [(_, _, names)] = rx.messages("/livedance/genres")
+        sent = [args for _, _, args in rx.messages("/livedance/dancer")]
+    finally:
+        rx.close()
+    assert names == ["cha-cha", "rumba", "tango", "waltz"]
+    assert len(sent) == len(f)
+    rates = np.array([a[0] for a in sent])
+    assert np.all(rates[: WINDOW + HOP * (AGREE - 1)] == 1.0)  # three readings before it moves
+    assert rates[-1] == pytest.approx(dancer.tempo_rate) and rates[-1] == pytest.approx(
+        0.8, rel=0.04
+    )
+    genre, weight = sent[-1][1:]
+    assert names[genre] == "waltz" and (genre, weight) == (
+        dancer.genre_heard[0],
+        pytest.approx(dancer.genre_heard[1]),
+    )
+    assert weight > 0.5
+    [out] = [h for h in chain.hooks if hasattr(h, "names")]  # the status line says it too
+    assert out.status() == f"hears waltz {weight:.2f}, tempo {rates[-1]:.2f}x"

@@ -16,8 +16,10 @@ OSC_MD = (REPO / "docs" / "osc.md").read_text()
 def _sent_addresses() -> set[str]:
     from pythonosc.osc_packet import OscPacket
 
-    enc = FrameEncoder(DWM23, 25.0)
-    dgrams = enc.frame(0, 0.0, np.zeros((23, 3)), np.zeros(3), (0, 120.0), (0, 0, 0, 120, 0))
+    enc = FrameEncoder(DWM23, 25.0, genres=("waltz",))
+    dgrams = enc.frame(
+        0, 0.0, np.zeros((23, 3)), np.zeros(3), (0, 120.0), (0, 0, 0, 120, 0), (1.0, 0, 0.5)
+    )
     dgrams += [enc.meta(), enc.stats({n: 0 for n, _ in STATS_FIELDS})]
     return {m.message.address for d in dgrams for m in OscPacket(d).messages}
 

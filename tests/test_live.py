@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -21,6 +22,7 @@ import pytest
 from helpers import UdpCollector, free_udp_port, tiny_checkpoint
 from pulse import VirtualMic, missing_tools
 
+from livedance.model import DEFAULT_MODEL
 from livedance.run.stats import Histogram
 
 REPO = Path(__file__).resolve().parents[1]
@@ -37,8 +39,6 @@ def tiny_model(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def live_model(tiny_model: Path) -> Path:
     """The shipped model when it is there, else the tiny one (the pipeline is the same)."""
-    from livedance.model import DEFAULT_MODEL
-
     return DEFAULT_MODEL if DEFAULT_MODEL.is_file() else tiny_model
 
 
@@ -113,7 +113,13 @@ def live_run(mic: VirtualMic, song: Path, live_model: Path, tmp_path_factory):
     assert r.returncode == 0, r.stderr
     summary = json.loads((out_dir / "summary.json").read_text())
     lines = [ln.split() for ln in dump_out.splitlines() if ln.strip()]
-    return {"result": r, "summary": summary, "lines": lines, "raw": raw.datagrams}
+    return {
+        "result": r,
+        "summary": summary,
+        "lines": lines,
+        "raw": raw.datagrams,
+        "model": live_model,
+    }
 
 
 def by_address(lines: list[list[str]], address: str) -> list[list[str]]:
@@ -138,6 +144,9 @@ def test_live_run_summary(live_run) -> None:
     out = live_run["result"].stdout
     assert "frames sent" in out and "latency ms" in out
     assert "fps | frames" in live_run["result"].stderr
+    if live_run["model"] == DEFAULT_MODEL:  # ... with the genre heard and the dancer's tempo
+        assert re.search(r" \| hears (cha-cha|rumba|tango|waltz) \d\.\d\d, tempo 1\.00x",
+                         live_run["result"].stderr)  # fmt: skip
 
 
 @pytest.mark.slow
@@ -152,6 +161,7 @@ def test_oscdump_receives_addresses_and_types(live_run) -> None:
         "/livedance/pose": "f" * 69,
         "/livedance/root": "fff",
         "/livedance/beat": "if",
+        "/livedance/dancer": "fif",
         "/livedance/stats": "iiiiiffffii" + "ii",  # ... then errors of the two targets
     }
     for address, types in expected.items():
@@ -162,14 +172,28 @@ def test_oscdump_receives_addresses_and_types(live_run) -> None:
     joints = {ln[1] for ln in lines if ln[1].startswith("/livedance/joint/")}
     assert len(joints) == 23
     assert {ln[2] for ln in lines if ln[1] in joints} == {"fff"}
-    # No strings anywhere but the meta message.
-    assert all("s" not in ln[2] for ln in lines if ln[1] != "/livedance/meta")
+    # No strings anywhere but the meta message and the genre names beside it.
+    strings = ("/livedance/meta", "/livedance/genres")
+    assert all("s" not in ln[2] for ln in lines if ln[1] not in strings)
     # Every frame carries all 23 joints.
     n_frames = len(by_address(lines, "/livedance/frame"))
     assert sum(ln[1] in joints for ln in lines) == 23 * n_frames
     assert n_frames == live_run["summary"]["stats"]["frames"]
     # Stats once a second of audio.
     assert abs(len(by_address(lines, "/livedance/stats")) - DURATION) <= 1
+    # What the dancer follows on every frame; the default model names the genres it hears.
+    dancer = by_address(lines, "/livedance/dancer")
+    assert len(dancer) == n_frames
+    if live_run["model"] == DEFAULT_MODEL:
+        genres = by_address(lines, "/livedance/genres")
+        assert len(genres) == len(meta)
+        assert {tuple(ln[2:]) for ln in genres} == {
+            ("ssss", '"cha-cha"', '"rumba"', '"tango"', '"waltz"')
+        }
+        heard, weight = [int(ln[4]) for ln in dancer], [float(ln[5]) for ln in dancer]
+        assert all(0 <= g < 4 for g in heard) and all(0 < w <= 1 for w in weight)
+        assert weight[0] < 0.05 < 0.25 < weight[-1]  # the steady reading fills over the seconds
+        assert {float(ln[3]) for ln in dancer} == {1.0}  # 22 s: the tempo clock reads from 20 s
 
 
 @pytest.mark.slow

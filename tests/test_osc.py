@@ -189,6 +189,27 @@ def test_sender_delivers_to_every_target() -> None:
     assert sender.errors == 0 and sender.datagrams == 6
 
 
+def test_dancer_message_and_the_genre_names_with_the_meta() -> None:
+    """/livedance/dancer (f i f) after /livedance/audio on every frame it is set for, only finite
+    numbers; /livedance/genres in the meta's datagram, where the encoder has genres."""
+    enc = FrameEncoder(DWM23, 25.0, genres=("cha-cha", "rumba", "tango", "waltz"))
+    audio = (-18.5, 2.25, 0.5, 117.0, 0.3)
+    msgs = [m for d in enc.frame(3, 0.12, np.zeros((23, 3)), np.zeros(3), None, audio,
+                                 (0.806, 3, 0.625)) for m in messages(d)]  # fmt: skip
+    assert [m[0] for m in msgs[:3]] == ["/livedance/frame", "/livedance/audio", "/livedance/dancer"]
+    assert msgs[2][1] == "fif" and msgs[2][2] == [pytest.approx(0.806), 3, 0.625]
+    [(_, _, v)] = [m for d in enc.frame(4, 0.16, np.zeros((23, 3)), dancer=(float("nan"), -1,
+                   float("inf"))) for m in messages(d) if m[0] == "/livedance/dancer"]  # fmt: skip
+    assert v == [1.0, -1, 0.0]  # never NaN: the training tempo, no genre
+    meta, genres = messages(enc.meta())
+    assert meta[0] == "/livedance/meta" and meta[2][6:] == list(DWM23.joint_names)
+    assert genres == ("/livedance/genres", "ssss", ["cha-cha", "rumba", "tango", "waltz"])
+    plain = FrameEncoder(DWM23, 25.0)  # no genres: the meta alone, no dancer message unless set
+    assert [m[0] for m in messages(plain.meta())] == ["/livedance/meta"]
+    assert "/livedance/dancer" not in [a for d in plain.frame(0, 0.0, np.zeros((23, 3)))
+                                       for a, _, _ in messages(d)]  # fmt: skip
+
+
 def test_send_errors_are_counted_not_raised() -> None:
     # Nobody listens on this port: the kernel answers "connection refused" to the next send.
     with OscSender([OscTarget("127.0.0.1", free_udp_port())], DWM23, 25.0) as sender:
@@ -207,8 +228,10 @@ def test_oscdump_reads_the_stream(tmp_path) -> None:
     try:
         time.sleep(0.3)
         joints = np.arange(69, dtype=np.float32).reshape(23, 3) / 10
-        with OscSender([OscTarget("127.0.0.1", port)], DWM23, 25.0) as sender:
+        genres = ("cha-cha", "rumba", "tango", "waltz")
+        with OscSender([OscTarget("127.0.0.1", port)], DWM23, 25.0, genres=genres) as sender:
             sender.send_meta()
+            sender.dancer = (0.806, 3, 0.625)
             for i in range(5):
                 sender.send_frame(
                     i, i / 25, joints, np.zeros(3), beat=(i, 120.0) if i == 2 else None
@@ -231,6 +254,11 @@ def test_oscdump_reads_the_stream(tmp_path) -> None:
     joints_seen = {ln[1] for ln in lines if ln[1].startswith("/livedance/joint/")}
     assert joints_seen == {f"/livedance/joint/{n}" for n in DWM23.joint_names}
     assert [ln[2:] for ln in lines if ln[1] == "/livedance/beat"] == [["if", "2", "120.000000"]]
+    assert [ln[2:] for ln in lines if ln[1] == "/livedance/genres"] == [
+        ["ssss", '"cha-cha"', '"rumba"', '"tango"', '"waltz"']
+    ]
+    dancer = [ln[2:] for ln in lines if ln[1] == "/livedance/dancer"]
+    assert dancer == [["fif", "0.806000", "3", "0.625000"]] * 5
 
 
 # -- a stream receivers can rely on ----------------------------------------------------------

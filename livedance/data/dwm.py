@@ -21,6 +21,7 @@ from livedance.features import FeatureConfig
 from livedance.skeleton import DWM23
 
 DWM_FPS = 25.0
+GENRE_NAMES = {"C": "cha-cha", "R": "rumba", "T": "tango", "W": "waltz"}  # DANCE_<G>_<N>'s G
 AUDIO_NAMES = ("audio.mp3", "audio.wav", "audio.flac", "audio.ogg", "audio.m4a")
 
 

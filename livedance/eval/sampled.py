@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from livedance.atomic import atomic_path
+from livedance.data.dwm import GENRE_NAMES
 from livedance.errors import OutputError
 from livedance.eval import genre as G
 from livedance.eval import harness as ev
@@ -44,7 +45,6 @@ START = "<!-- sampling-section: start (livedance eval --sampling-section) -->"
 END = "<!-- sampling-section: end -->"
 TEMPERATURES = (1.0, 2.0, 0.0)
 SEEDS = 10  # seeds of the dance (0 .. SEEDS - 1) whose spread the targets table also gives
-GENRE_NAMES = {"C": "cha-cha", "R": "rumba", "T": "tango", "W": "waltz"}
 
 
 TARGETS = {  # issue 11's bound on each figure of ``seed_figures`` that has one

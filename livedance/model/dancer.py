@@ -122,6 +122,28 @@ class Dancer:
         return self._clock.rate if self._clock is not None else 1.0
 
     @property
+    def genres(self) -> tuple[str, ...]:
+        """The codes of the genres the model's steady genre reading weighs (the training split's,
+        sorted: ``C``, ``R``, ``T``, ``W`` on the dwm data), in the order of ``genre_heard``'s
+        index; empty for a model without that reading (``ModelConfig.piece_pace_genre``)."""
+        if not (self.config.genre_input and self.config.piece_pace_genre):
+            return ()
+        codes = (self.checkpoint.training or {}).get("genres") or ()
+        return tuple(str(c) for c in codes)
+
+    @property
+    def genre_heard(self) -> tuple[int, float]:
+        """The genre the stream's steady reading names now, the one the dance's priors and the
+        tempo clock follow: its index in ``genres`` and its weight in the reading (0..1, filling
+        from 0 over a stream's first seconds, the likeliest first of equals). (-1, 0.0) where
+        the reading has no weight yet, or for a model without one."""
+        if not self.genres:
+            return -1, 0.0
+        avg = np.asarray(self._genre_avg(), np.float64).reshape(-1)
+        g = int(np.argmax(avg))
+        return (g, float(avg[g])) if avg[g] > 0 else (-1, 0.0)
+
+    @property
     def tempo_follow(self) -> bool:
         """Whether the dance follows the music's tempo where the model has a tempo clock
         (``ModelConfig.tempo_follow``; default True). False dances at the training songs' tempo.

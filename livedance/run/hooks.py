@@ -3,7 +3,8 @@
 A hook is called once per sent frame as ``hook(k, feat, joints, root) -> (joints, root)``, in
 order: the gate (``run.gate.Gate``: rest in silence), grounding (``Grounding``: feet on the
 floor), smoothing (``Smoothing``: One-Euro on the positions), then ``AudioOut`` (hands the
-frame's music analysis to the OSC senders for ``/livedance/audio``). ``build_hooks`` makes the
+frame's music analysis to the OSC senders for ``/livedance/audio``) and ``DancerOut`` (what the
+dancer follows, for ``/livedance/dancer``). ``build_hooks`` makes the
 list from the session's options. Hooks may have a ``status() -> str`` shown in the status line.
 """
 
@@ -15,6 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from livedance.data.dwm import GENRE_NAMES
 from livedance.model.ground import Grounder
 from livedance.run.gate import Gate
 from livedance.run.tempo import TempoTracker
@@ -105,6 +107,43 @@ class AudioOut:
         return joints, root
 
 
+def genre_names(dancer) -> tuple[str, ...]:
+    """The names of the genres a dancer hears (``Dancer.genres``: cha-cha, rumba, tango, waltz
+    for the dwm codes; another code as it is), in the order of ``DancerOut``'s index; () for a
+    dancer without a steady genre reading."""
+    return tuple(GENRE_NAMES.get(c, c) for c in getattr(dancer, "genres", ()))
+
+
+class DancerOut:
+    """What the dancer follows, for ``/livedance/dancer``: each frame it sets ``dancer`` on every
+    sink that has that attribute (``OscSender``) to the tempo clock's rate (``Dancer.tempo_rate``,
+    1 at the training tempo), the genre its steady reading names (``Dancer.genre_heard``: an
+    index into ``genre_names``, -1 for none) and that genre's weight in the reading."""
+
+    def __init__(self, dancer, sinks: Sequence) -> None:
+        self.dancer = dancer
+        self.sinks = [s for s in sinks if hasattr(s, "dancer")]
+        self.names = genre_names(dancer)
+
+    def values(self) -> tuple[float, int, float]:
+        """(tempo rate, genre index, its weight) now."""
+        d = self.dancer
+        genre, weight = getattr(d, "genre_heard", (-1, 0.0))
+        return float(getattr(d, "tempo_rate", 1.0)), int(genre), float(weight)
+
+    def __call__(self, k: int, feat: np.ndarray, joints: np.ndarray, root):
+        values = self.values()
+        for sink in self.sinks:
+            sink.dancer = values
+        return joints, root
+
+    def status(self) -> str:
+        """The status line's part: the genre heard, with its weight, and the dancer's tempo."""
+        rate, genre, weight = self.values()
+        heard = f"hears {self.names[genre]} {weight:.2f}, " if genre >= 0 else ""
+        return f"{heard}tempo {rate:.2f}x"
+
+
 class PoseChain:
     """One frame from features to the pose that leaves the session: ``Dancer.step``, then the
     hooks in order. While a hook with ``model_idle(feat)`` says so (the gate at rest), the model
@@ -161,4 +200,5 @@ def build_hooks(opts, dancer, sinks: Sequence) -> list:
     if getattr(opts, "smooth", False):
         hooks.append(Smoothing(dancer.fps))
     hooks.append(AudioOut(cfg, dancer.fps, sinks))
+    hooks.append(DancerOut(dancer, sinks))
     return hooks

@@ -64,7 +64,7 @@ from typing import Protocol
 import numpy as np
 
 from livedance.errors import DeviceError
-from livedance.run.hooks import PoseChain, build_hooks
+from livedance.run.hooks import PoseChain, build_hooks, genre_names
 from livedance.run.stats import Histogram, LiveStats, rss_mb
 from livedance.sinks.osc import DEFAULT_PORT, OscSender, OscTarget, open_socket
 
@@ -648,8 +648,13 @@ def open_sinks(opts: SessionOptions, dancer) -> list[Sink]:
     """The senders a session feeds, in the order they get each frame: OSC first, then VMC."""
     sinks: list[Sink] = [
         OscSender(
-            opts.targets, dancer.skeleton, dancer.fps, broadcast=opts.broadcast, rate=opts.osc_rate
-        )  # fmt: skip
+            opts.targets,
+            dancer.skeleton,
+            dancer.fps,
+            broadcast=opts.broadcast,
+            rate=opts.osc_rate,
+            genres=genre_names(dancer),
+        )
     ]
     if opts.vmc_targets:
         from livedance.avatar import OneEuroConfig, body_from_rig

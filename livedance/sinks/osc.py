@@ -4,12 +4,16 @@ Layout (documented for users in ``docs/osc.md``):
 
 - ``/livedance/meta`` at start and again once a second (with the stats), so a receiver started
   late learns the joints: ``s`` skeleton, ``i`` joints, ``i`` dim, ``s`` units,
-  ``i`` y_up, ``f`` fps, then one ``s`` per joint name. The only message with strings.
+  ``i`` y_up, ``f`` fps, then one ``s`` per joint name; in the same bundle, where the model
+  hears genres, ``/livedance/genres``: one ``s`` per genre, in the order of ``/livedance/dancer``'s
+  index. The only messages with strings.
 - Per pose frame, one bundle (split into several datagrams of at most 1472 bytes when needed;
   the first one always carries ``/livedance/frame``):
   ``/livedance/frame`` ``i`` frame index, ``f`` audio time (s);
   ``/livedance/audio`` ``f f f f f`` level (dBFS), onset strength, beat phase (0..1), tempo
   (bpm, tracked: ``livedance.run.tempo``), tempo confidence, when the session provides them;
+  ``/livedance/dancer`` ``f i f`` what the dancer follows (``DANCER_FIELDS``), where the session
+  sets it (a model's dancer: ``run.hooks.DancerOut``);
   ``/livedance/beat`` ``i`` beat index, ``f`` bpm (the tracked tempo), only on beat frames;
   ``/livedance/pose`` all joints as one flat ``f`` list (J x D, joint order of the meta message);
   ``/livedance/root`` ``f f f`` root position (m), only for skeletons with a root trajectory;
@@ -55,6 +59,14 @@ _BUNDLE_HEADER = len(_BUNDLE_START)  # 16: "#bundle\0" + 8-byte time tag
 _SIZE = struct.Struct(">i")
 NOT_MEASURED = -1.0  # a /livedance/stats float without a value yet (NaN is never sent)
 AUDIO_FIELDS = ("level_db", "onset_strength", "beat_phase", "bpm", "tempo_confidence")
+# /livedance/dancer: the rate the tempo clock steps the model at (1: the training tempo), the
+# genre its steady reading names (an index into /livedance/genres; -1: none yet, or a model
+# without one) and that genre's weight in the reading (0..1).
+DANCER_FIELDS: tuple[tuple[str, str], ...] = (
+    ("tempo_rate", "f"),
+    ("genre", "i"),
+    ("genre_weight", "f"),
+)
 # /livedance/stats arguments, in order, with their OSC type.
 STATS_FIELDS: tuple[tuple[str, str], ...] = (
     ("frames", "i"),  # pose frames sent so far
@@ -157,10 +169,18 @@ def pack_bundles(messages: Sequence[bytes], limit: int = MAX_DATAGRAM) -> list[b
 class FrameEncoder:
     """Turns pose frames of one skeleton into OSC datagrams (pure: no sockets)."""
 
-    def __init__(self, skeleton: Skeleton, fps: float, *, limit: int = MAX_DATAGRAM) -> None:
+    def __init__(
+        self,
+        skeleton: Skeleton,
+        fps: float,
+        *,
+        limit: int = MAX_DATAGRAM,
+        genres: Sequence[str] = (),
+    ) -> None:
         self.skeleton = skeleton
         self.fps = float(fps)
         self.limit = limit
+        self.genres = tuple(str(g) for g in genres)  # /livedance/genres, with the meta
         n, d = skeleton.n_joints, skeleton.dim
         self._pose = _FloatMessage(f"{PREFIX}/pose", n * d)
         self._root = _FloatMessage(f"{PREFIX}/root", 3)
@@ -172,8 +192,10 @@ class FrameEncoder:
         sk = self.skeleton
         types = "siisif" + "s" * sk.n_joints
         values = [sk.name, sk.n_joints, sk.dim, sk.units, int(sk.y_up), self.fps]
-        msg = _message(f"{PREFIX}/meta", types, values + list(sk.joint_names))
-        return pack_bundles([msg], self.limit)[0]
+        msgs = [_message(f"{PREFIX}/meta", types, values + list(sk.joint_names))]
+        if self.genres:
+            msgs.append(_message(f"{PREFIX}/genres", "s" * len(self.genres), self.genres))
+        return pack_bundles(msgs, self.limit)[0]
 
     def frame(
         self,
@@ -183,6 +205,7 @@ class FrameEncoder:
         root: np.ndarray | None = None,
         beat: tuple[int, float] | None = None,
         audio: Sequence[float] | None = None,
+        dancer: Sequence[float] | None = None,
     ) -> list[bytes]:
         """Datagrams of one pose frame.
 
@@ -193,6 +216,7 @@ class FrameEncoder:
             root: (3,) root position in metres, or None.
             beat: (beat index, bpm) when a beat was detected on this frame.
             audio: the ``AUDIO_FIELDS`` of this frame, or None.
+            dancer: the ``DANCER_FIELDS`` of this frame, or None.
         """
         sk = self.skeleton
         joints = np.asarray(joints, dtype=np.float32)
@@ -204,6 +228,10 @@ class FrameEncoder:
         msgs = [_message(f"{PREFIX}/frame", "if", (int(index), float(audio_time)))]
         if audio is not None:
             msgs.append(self._audio.encode([float(v) for v in audio]))
+        if dancer is not None:
+            rate, genre, weight = dancer
+            values = (_finite(rate, 1.0), int(genre), _finite(weight, 0.0))
+            msgs.append(_message(f"{PREFIX}/dancer", "fif", values))
         if beat is not None:
             msgs.append(_message(f"{PREFIX}/beat", "if", (int(beat[0]), float(beat[1]))))
         rows = joints.tolist()
@@ -222,9 +250,10 @@ class FrameEncoder:
         return pack_bundles([_message(f"{PREFIX}/stats", types, args)], self.limit)[0]
 
 
-def _finite(value: float) -> float:
+def _finite(value: float, fallback: float = NOT_MEASURED) -> float:
+    """``value``, or ``fallback`` where it is not finite (NaN and infinities are never sent)."""
     value = float(value)
-    return value if math.isfinite(value) else NOT_MEASURED
+    return value if math.isfinite(value) else fallback
 
 
 def open_socket(target: OscTarget, *, broadcast: bool = False) -> socket.socket:
@@ -299,11 +328,12 @@ class OscSender(UdpSinkBase):
         *,
         broadcast: bool = False,
         rate: float | None = None,
+        genres: Sequence[str] = (),
     ) -> None:
         if rate is not None and not (0 < rate <= MAX_RATE):
             raise DeviceError(f"OSC rate {rate:g} Hz must be above 0 and at most {MAX_RATE:g}")
         self.targets = list(targets)
-        self.encoder = FrameEncoder(skeleton, fps)
+        self.encoder = FrameEncoder(skeleton, fps, genres=genres)
         self.fps = float(fps)
         self.rate = rate
         self.datagrams = 0  # datagrams handed to the network
@@ -313,6 +343,8 @@ class OscSender(UdpSinkBase):
         # The frame's music analysis (AUDIO_FIELDS), set by the session's AudioOut hook before
         # each send_frame: sent as /livedance/audio, its tempo replaces the beat's raw bpm.
         self.audio: Sequence[float] | None = None
+        # What the dancer follows (DANCER_FIELDS), set by the DancerOut hook: /livedance/dancer.
+        self.dancer: Sequence[float] | None = None
         self._socks: list[socket.socket] = []
         self._thread: threading.Thread | None = None
         try:
@@ -355,14 +387,14 @@ class OscSender(UdpSinkBase):
         root: np.ndarray | None = None,
         beat: tuple[int, float] | None = None,
     ) -> None:
-        audio = self.audio
+        audio, dancer = self.audio, self.dancer
         if beat is not None and audio is not None and audio[3] > 0:
             beat = (beat[0], float(audio[3]))  # the tracked tempo, stable within a song
         if self._thread is None:
-            self._send(self.encoder.frame(index, audio_time, joints, root, beat, audio))
+            self._send(self.encoder.frame(index, audio_time, joints, root, beat, audio, dancer))
             return
         frame = (int(index), float(audio_time), np.array(joints, np.float32),
-                 None if root is None else np.array(root, np.float32), audio)  # fmt: skip
+                 None if root is None else np.array(root, np.float32), audio, dancer)  # fmt: skip
         with self._lock:
             self._frames = (self._frames + [(time.monotonic(), frame)])[-2:]
             if beat is not None:
@@ -377,15 +409,15 @@ class OscSender(UdpSinkBase):
                 frames = list(self._frames)
                 beat, self._beat = self._beat, None
             if frames:
-                arrival, (k, t, joints, root, audio) = frames[-1]
+                arrival, (k, t, joints, root, audio, dancer) = frames[-1]
                 if len(frames) == 2:
-                    _, (_, t0, j0, r0, _) = frames[0]
+                    _, (_, t0, j0, r0, _, _) = frames[0]
                     a = min(max((time.monotonic() - arrival) * self.fps, 0.0), 1.0)
                     t = t0 + a * (t - t0)
                     joints = j0 + a * (joints - j0)
                     if root is not None and r0 is not None:
                         root = r0 + a * (root - r0)
-                self._send(self.encoder.frame(k, t, joints, root, beat, audio))
+                self._send(self.encoder.frame(k, t, joints, root, beat, audio, dancer))
             tick += period
             now = time.monotonic()
             if tick < now - period:  # fell behind (a stall): no burst to catch up
