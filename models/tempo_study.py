@@ -32,13 +32,19 @@ waltz of the data, each from the first 10 s on:
    through the streaming feature extractor at the live hop, as a microphone's music: the share
    of the frames on which the tempo clock steps the model off 1 and its median rate there, and
    the generated bar from 30 s in against that at 1.
+7. **Every song, whole** (``--every-song``, seed 0, about six minutes): every song of the data,
+   its whole audio file through the streaming extractor at its own tempo, and every waltz's
+   also at 0.8 and 1.25 times as fast: on how many songs the tempo clock steps the model off 1,
+   on what share of their frames and at what rate. The training songs are among them (their
+   music made the clock's tables; the motion excerpts, 40 s to 1.5 minutes, are a part of each
+   song): a wrong rate at a song's own tempo is a lock a listener would see.
 5. **Can the music tell the bar?** (every waltz of the data, no model): the strongest repeat of
    a music feature (the loudness, ``log_rms``, and the onset strength) between 20 and 40 per
    minute, over the song from 10 s in and over 20-s windows every 10 s, against the real
    dance's bar: on how many songs, and in what share of the windows, it is within 3%. A dance
    that follows the music's tempo needs a clock that does.
 
-About two minutes on two cores with three seeds. Bad input gets one ``livedance: error:`` line and
+About two minutes on two cores with three seeds (eight more with ``--every-song``). Bad input gets one ``livedance: error:`` line and
 exit code 2.
 """
 
@@ -221,7 +227,33 @@ def music_bar(seqs: list, column: int, fps: float) -> tuple[int, float]:
     return songs, float(np.mean(windows)) if windows else float("nan")
 
 
-def study(model_path: str, data: str, seeds: int, log=print) -> dict:
+def every_song(dancer, data: str, log=print) -> dict:
+    """Measurement 7: {(song, speed): (share of frames off 1, median rate there)} over every
+    song's whole audio at its own tempo, and every waltz's at ``RATES`` too (seed 0)."""
+    songs = sorted(p for p in Path(data).iterdir() if (p / "audio.mp3").is_file())
+    out = {}
+    for speed in (1.0, *RATES):
+        moved = []
+        for song in songs:
+            if speed != 1.0 and not song.name.startswith("DANCE_W_"):
+                continue
+            _, rates = clocked(
+                dancer, heard_at(song / "audio.mp3", speed, dancer.feature_config), 0
+            )
+            off = rates[rates != 1.0]
+            out[song.name, speed] = (
+                len(off) / len(rates),
+                float(np.median(off)) if len(off) else 1.0,
+            )
+            if len(off):
+                moved.append(f"{song.name} {out[song.name, speed][0]:.0%} at {np.median(off):.3f}")
+        n = sum(1 for (_, v) in out if v == speed)
+        log(f"   {speed:g} times as fast: {len(moved)} of {n} songs off 1 somewhere"
+            + (": " + ", ".join(moved) if moved else ""))  # fmt: skip
+    return out
+
+
+def study(model_path: str, data: str, seeds: int, log=print, every: bool = False) -> dict:
     """Every measurement; prints the tables with ``log`` and returns the figures."""
     ck = load_checkpoint(model_path)
     if not ck.config.pieces:
@@ -317,6 +349,11 @@ def study(model_path: str, data: str, seeds: int, log=print) -> dict:
             at = f" at {np.median(moved):.3f}" if len(moved) else ""
             cells.append(f"{speed:g}: {len(moved) / len(rates):.0%}{at}, bar {bar / bar1:.2f}")
         log(f"   {s.name}: " + "; ".join(cells))
+    if every:
+        log("\n7. every song's whole audio (seed 0, through the live extractor), every waltz's "
+            "also played faster or slower: the songs on which the tempo clock steps off 1, the "
+            "share of their frames and the median rate there")  # fmt: skip
+        out["every_song"] = every_song(dancer, data, log)
     waltzes = [s for s in train + list(split.val) + list(test) if s.genre == "W"]
     log(f"\n5. can the music tell the bar? the strongest repeat of a music feature in the bar band "
         f"against the real dance's bar, within {MUSIC_BAR_TOLERANCE:.0%}, over all "
@@ -335,11 +372,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("checkpoint", nargs="?", default=str(MODEL))
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--data", default=str(DATA))
+    p.add_argument("--every-song", action="store_true", help="measurement 7 too (8 minutes)")
     args = p.parse_args(argv)
     try:
         if args.seeds < 1:
             raise LivedanceError(f"--seeds {args.seeds}: give at least 1")
-        study(args.checkpoint, args.data, args.seeds)
+        study(args.checkpoint, args.data, args.seeds, every=args.every_song)
     except (LivedanceError, OSError) as err:
         print(f"livedance: error: {err}", file=sys.stderr)
         return 2

@@ -162,6 +162,20 @@ def test_the_rate_moves_only_where_readings_agree_and_not_for_a_genre_in_doubt_o
     assert c.rate == 1.0  # the genre heard is not followed: back to its own pace
 
 
+def test_music_that_slows_down_midstream_is_followed_once_three_readings_agree() -> None:
+    """A stream at the template's tempo, then the same rhythm 0.8 times as fast: the clock holds
+    1, then follows the change once three readings of the slower music agree."""
+    ref = template([pulses(51.0, 3000, seed=s) for s in range(3)])
+    x = np.zeros((4 * WINDOW, F), np.float32)
+    x[: 2 * WINDOW, ONSET] = pulses(51.0, 2 * WINDOW, seed=1)
+    x[2 * WINDOW :, ONSET] = pulses(51.0 / 0.8, 2 * WINDOW, seed=2)
+    c = TempoClock(ref[None], np.ones(1), NAMES, np.zeros(F), np.ones(F))
+    c.advance(x[: 2 * WINDOW], Counter(), lambda: np.ones(1))
+    assert c.rate == 1.0 and len(c.readings) == AGREE
+    c.advance(x[2 * WINDOW :], Counter(), lambda: np.ones(1))
+    assert c.rate == pytest.approx(0.8, rel=0.03)
+
+
 # the shipped model: the clock in the Dancer, live and offline alike
 
 
@@ -355,3 +369,29 @@ def test_the_session_sends_the_rate_and_the_genre_the_dancer_follows(waltz) -> N
     assert weight > 0.5
     [out] = [h for h in chain.hooks if hasattr(h, "names")]  # the status line says it too
     assert out.status() == f"hears waltz {weight:.2f}, tempo {rates[-1]:.2f}x"
+
+
+def test_a_dj_who_slows_a_waltz_brings_it_back_and_slows_it_again_is_followed_each_time(waltz):
+    """The held-out waltz played 0.8 times as fast, then at its tempo, then 0.8 again, as one
+    stream: the clock follows each change within 25 s (the 20-s window has to hear the new
+    tempo, then three readings agree) and holds its rate between them."""
+    from livedance.model.dancer import Dancer
+
+    ck, _, song = waltz
+    slow, own = slower(song), song.features
+    stream = np.concatenate([slow, own, slow])
+    dancer = Dancer(ck)
+    dancer.reset(0)
+    rates = []
+    for a in range(0, len(stream), HOP):
+        dancer.run(stream[a : a + HOP])
+        rates.append(dancer.tempo_rate)
+    rates = np.array(rates)
+    end = (np.arange(len(rates)) + 1) * HOP  # the frames heard when each rate was taken
+    change = np.cumsum([len(slow), len(own)])  # the frames where the tempo changes
+    late = 25 * 25  # frames: 25 s
+    locked = WINDOW + HOP * AGREE  # a stream's first three readings have agreed (35 s)
+    assert np.all(rates[end <= WINDOW + HOP * (AGREE - 1)] == 1.0)
+    slowed = ((end > locked) & (end <= change[0])) | (end > change[1] + late)
+    assert np.allclose(rates[slowed], 0.8, rtol=0.04)
+    assert np.all(rates[(end > change[0] + late) & (end <= change[1])] == 1.0)
