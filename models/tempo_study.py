@@ -32,7 +32,7 @@ waltz of the data, each from the first 10 s on:
    through the streaming feature extractor at the live hop, as a microphone's music: the share
    of the frames on which the tempo clock steps the model off 1 and its median rate there, and
    the generated bar from 30 s in against that at 1.
-7. **Every song, whole** (``--every-song``, seed 0, about six minutes): every song of the data,
+7. **Every song, whole** (``--every-song``, seed 0, about four minutes): every song of the data,
    its whole audio file through the streaming extractor at its own tempo, and every waltz's
    also at 0.8 and 1.25 times as fast: on how many songs the tempo clock steps the model off 1,
    on what share of their frames and at what rate. The training songs are among them (their
@@ -44,8 +44,8 @@ waltz of the data, each from the first 10 s on:
    dance's bar: on how many songs, and in what share of the windows, it is within 3%. A dance
    that follows the music's tempo needs a clock that does.
 
-About two minutes on two cores with three seeds (eight more with ``--every-song``). Bad input gets one ``livedance: error:`` line and
-exit code 2.
+About two minutes on two cores with three seeds (four more with ``--every-song``). Bad input
+gets one ``livedance: error:`` line and exit code 2.
 """
 
 from __future__ import annotations
@@ -372,7 +372,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("checkpoint", nargs="?", default=str(MODEL))
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--data", default=str(DATA))
-    p.add_argument("--every-song", action="store_true", help="measurement 7 too (8 minutes)")
+    p.add_argument(
+        "--every-song", action="store_true", help="measurement 7 too (four minutes more)"
+    )
     args = p.parse_args(argv)
     try:
         if args.seeds < 1:

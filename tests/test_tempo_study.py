@@ -140,3 +140,21 @@ def test_the_shipped_model_goes_on_in_a_held_out_waltzs_bar(shipped) -> None:
     assert len(on) > 100 and len(off) > 100
     assert abs(on.mean()) < 0.5 * abs(off.mean()), (on.mean(), off.mean())
     assert np.mean(np.abs(on) < 2) > np.mean(np.abs(off) < 2) + 0.08
+
+
+def test_every_song_reads_each_song_whole_and_only_waltzes_at_other_tempi(tmp_path, dwm_dir):
+    """Measurement 7 on a data folder of one tango: its whole audio at its own tempo only (a
+    genre the clock does not follow: at 1 throughout), in the measurement's table."""
+    if not SAMPLING_MODEL.is_file():
+        pytest.skip("shipped model not present")
+    from livedance.model.dancer import load_dancer
+
+    study = _script("tempo_study")
+    (tmp_path / "DANCE_T_5").symlink_to(dwm_dir / "DANCE_T_5")
+    lines: list[str] = []
+    out = study.every_song(load_dancer(SAMPLING_MODEL), str(tmp_path), lines.append)
+    assert out == {("DANCE_T_5", 1.0): (0.0, 1.0)}
+    assert lines[0] == "   1 times as fast: 0 of 1 songs off 1 somewhere"
+    assert lines[1:] == [
+        f"   {r:g} times as fast: 0 of 0 songs off 1 somewhere" for r in study.RATES
+    ]
