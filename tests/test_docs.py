@@ -7,7 +7,7 @@ import re
 import numpy as np
 from helpers import REPO
 
-from livedance.sinks.osc import STATS_FIELDS, FrameEncoder
+from livedance.sinks.osc import DANCER_FIELDS, STATS_FIELDS, FrameEncoder
 from livedance.skeleton import DWM23
 
 OSC_MD = (REPO / "docs" / "osc.md").read_text()
@@ -31,6 +31,8 @@ def test_every_address_sent_is_in_the_table():
     assert sent <= table, sent - table
     stats_row = next(ln for ln in OSC_MD.splitlines() if ln.startswith("| `/livedance/stats`"))
     assert " ".join(t for _, t in STATS_FIELDS) in stats_row
+    dancer_row = next(ln for ln in OSC_MD.splitlines() if ln.startswith("| `/livedance/dancer`"))
+    assert f"| `{' '.join(t for _, t in DANCER_FIELDS)}` |" in dancer_row
 
 
 def test_the_blender_parser_reads_livedance_datagrams():

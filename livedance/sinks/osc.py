@@ -67,6 +67,7 @@ DANCER_FIELDS: tuple[tuple[str, str], ...] = (
     ("genre", "i"),
     ("genre_weight", "f"),
 )
+_DANCER_TYPES = "".join(t for _, t in DANCER_FIELDS)
 # /livedance/stats arguments, in order, with their OSC type.
 STATS_FIELDS: tuple[tuple[str, str], ...] = (
     ("frames", "i"),  # pose frames sent so far
@@ -231,7 +232,7 @@ class FrameEncoder:
         if dancer is not None:
             rate, genre, weight = dancer
             values = (_finite(rate, 1.0), int(genre), _finite(weight, 0.0))
-            msgs.append(_message(f"{PREFIX}/dancer", "fif", values))
+            msgs.append(_message(f"{PREFIX}/dancer", _DANCER_TYPES, values))
         if beat is not None:
             msgs.append(_message(f"{PREFIX}/beat", "if", (int(beat[0]), float(beat[1]))))
         rows = joints.tolist()
