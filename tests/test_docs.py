@@ -63,3 +63,24 @@ def test_no_stale_claims():
     for text in (readme, OSC_MD):
         assert "one bundle per frame" not in text and "one\nbundle per pose frame" not in text
     assert "`/livedance/meta` once" not in readme
+
+
+def test_the_python_receiver_reads_livedance_datagrams(capsys):
+    """docs/osc.md's python-osc receiver, its server line left out, fed real datagrams through
+    its dispatcher: the meta, the genre names, a frame with a beat and what the dancer follows."""
+    block = re.search(r"## Receiving: Python.*?```python\n(.*?)```", OSC_MD, re.S)[1]
+    setup, serve = block.rsplit("\n", 2)[0], block.rsplit("\n", 2)[1]
+    assert serve.startswith("BlockingOSCUDPServer(") and serve.endswith(".serve_forever()")
+    ns: dict = {}
+    exec(compile(setup, "docs/osc.md", "exec"), ns)
+    enc = FrameEncoder(DWM23, 25.0, genres=("cha-cha", "rumba", "tango", "waltz"))
+    joints = np.arange(69, dtype=np.float32).reshape(23, 3)
+    dgrams = [enc.meta()] + enc.frame(
+        0, 0.0, joints, np.zeros(3), (4, 88.0), (0, 0, 0, 88, 1), (0.806, 3, 0.625)
+    )
+    for data in dgrams:
+        ns["d"].call_handlers_for_packet(data, ("127.0.0.1", 9000))
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "dwm23: 23 joints in 3D (m), 25.0 fps"
+    assert "hears waltz (0.62), dances at 0.81x the training tempo" in out
+    assert "beat 4 at 88 bpm" in out and "head (0.0, 1.0, 2.0)" in out

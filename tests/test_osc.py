@@ -336,6 +336,7 @@ def test_osc_rate_interpolates_between_poses() -> None:
     rx.bind(("127.0.0.1", 0))
     rx.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
     with OscSender([OscTarget("127.0.0.1", rx.getsockname()[1])], DWM23, 25.0, rate=100.0) as s:
+        s.dancer = (0.806, 3, 0.625)  # what the dancer follows goes out with every tick too
         for k in range(13):  # 0.5 s of poses whose every coordinate is the frame index
             s.send_frame(k, k / 25, np.full((23, 3), float(k)), np.zeros(3),
                          beat=(0, 120.0) if k == 5 else None)  # fmt: skip
@@ -353,6 +354,8 @@ def test_osc_rate_interpolates_between_poses() -> None:
     values = np.array([p[0] for p in poses])
     assert np.all(np.diff(values) >= -1e-6) and len(set(np.round(values, 3))) > 20  # in between
     assert len([m for m in got if m[0] == "/livedance/beat"]) == 1  # a beat goes out once
+    dancer = [m[2] for m in got if m[0] == "/livedance/dancer"]
+    assert len(dancer) == len(poses) and dancer[0] == [pytest.approx(0.806), 3, 0.625]
     with pytest.raises(DeviceError, match="OSC rate 0 Hz"):
         OscSender([OscTarget("127.0.0.1", 9)], DWM23, 25.0, rate=0)
 
