@@ -81,6 +81,9 @@ class Dancer:
         self._follow = True  # the tempo clock on where the model has one (tempo_follow)
         names = pose_channel_names(self.skeleton)
         self._root_deltas = np.array([names.index(n) for n in ROOT_DELTAS if n in names], np.int64)
+        codes = (ckpt.training or {}).get("genres") or ()
+        reading = cfg.genre_input and cfg.piece_pace_genre  # a steady genre reading to name
+        self._genres = tuple(str(c) for c in codes) if reading else ()
         self._temperature = 1.0
         self._seed = 0
         self.reset()
@@ -126,10 +129,7 @@ class Dancer:
         """The codes of the genres the model's steady genre reading weighs (the training split's,
         sorted: ``C``, ``R``, ``T``, ``W`` on the dwm data), in the order of ``genre_heard``'s
         index; empty for a model without that reading (``ModelConfig.piece_pace_genre``)."""
-        if not (self.config.genre_input and self.config.piece_pace_genre):
-            return ()
-        codes = (self.checkpoint.training or {}).get("genres") or ()
-        return tuple(str(c) for c in codes)
+        return self._genres
 
     @property
     def genre_heard(self) -> tuple[int, float]:

@@ -132,9 +132,10 @@ class DancerOut:
         return float(getattr(d, "tempo_rate", 1.0)), int(genre), float(weight)
 
     def __call__(self, k: int, feat: np.ndarray, joints: np.ndarray, root):
-        values = self.values()
-        for sink in self.sinks:
-            sink.dancer = values
+        if self.sinks:  # nothing to read where no sink sends it
+            values = self.values()
+            for sink in self.sinks:
+                sink.dancer = values
         return joints, root
 
     def status(self) -> str:
