@@ -176,6 +176,46 @@ def test_music_that_slows_down_midstream_is_followed_once_three_readings_agree()
     assert c.rate == pytest.approx(0.8, rel=0.03)
 
 
+def test_a_rate_set_by_hand_is_stepped_from_the_next_frame_whatever_the_readings_say() -> None:
+    """``TempoClock.fixed`` (``--tempo-rate``, ``/livedance/control/tempo``): music read at 1.25
+    is stepped at the 0.8 set from the first frame; the readings go on, so clearing the rate
+    gives back at once the one they agree on. Out of range is a ValueError naming it."""
+    from livedance.model.clock import MAX_FIXED, MIN_FIXED
+
+    ref = template([pulses(51.0, 3000, seed=s) for s in range(3)])[None]
+    x = np.zeros((2 * WINDOW, F), np.float32)
+    x[:, ONSET] = pulses(51.0 / 1.25, len(x))
+    c, net = TempoClock(ref, np.ones(1), NAMES, np.zeros(F), np.ones(F), fixed=0.8), Counter()
+    y, rates = c.advance(x, net, lambda: np.ones(1))
+    assert np.all(rates == 0.8) and c.rate == 0.8
+    assert net.n == int(np.ceil(0.8 * len(x) - 1.0)) + 1  # 0.8 internal steps a frame
+    assert c.heard == pytest.approx(1.25, rel=0.03)  # what the music says, held back
+    c.fixed = None
+    assert c.rate == c.heard
+    assert np.all(c.advance(x[:HOP], net, lambda: np.ones(1))[1] == c.heard)
+    c.fixed = 1.0
+    assert c.rate == 1.0
+    for bad in (MIN_FIXED - 0.01, MAX_FIXED + 0.01, float("nan"), 0.0):
+        with pytest.raises(ValueError, match="tempo rate"):
+            c.fixed = bad
+    assert c.fixed == 1.0  # a refused rate leaves the one set
+
+
+def test_a_clock_that_does_not_follow_reads_nothing_and_steps_at_one_or_the_rate_set() -> None:
+    ref = template([pulses(51.0, 3000, seed=s) for s in range(3)])[None]
+    x = np.zeros((2 * WINDOW, F), np.float32)
+    x[:, ONSET] = pulses(51.0 / 1.25, len(x))
+
+    def unread() -> np.ndarray:
+        raise AssertionError("a clock that does not follow asks for no genre reading")
+
+    c = TempoClock(ref, np.ones(1), NAMES, np.zeros(F), np.ones(F), follow=False)
+    assert np.all(c.advance(x, Counter(), unread)[1] == 1.0) and c.readings == []
+    c.fixed = 1.25
+    net = Counter()
+    assert np.all(c.advance(x[:HOP], net, unread)[1] == 1.25) and net.n > HOP
+
+
 # the shipped model: the clock in the Dancer, live and offline alike
 
 
@@ -395,3 +435,66 @@ def test_a_dj_who_slows_a_waltz_brings_it_back_and_slows_it_again_is_followed_ea
     slowed = ((end > locked) & (end <= change[0])) | (end > change[1] + late)
     assert np.allclose(rates[slowed], 0.8, rtol=0.04)
     assert np.all(rates[(end > change[0] + late) & (end <= change[1])] == 1.0)
+
+
+def test_a_rate_set_by_hand_dances_a_slowed_waltz_slower_from_its_first_seconds(waltz) -> None:
+    """``Dancer.fixed_tempo`` 0.8 (``--tempo-rate 0.8``) on the held-out waltz played 0.8 times
+    as fast: from 10 s in, where the clock has not read it yet, the dance goes through its bar
+    about 0.8 times as often as the same model's without the clock, and moves slower. Set
+    between two frames of a live stream it gives, bit for bit, what an offline run set at the
+    same frame gives; on a model without a tempo clock (the checkpoint without its tables) it
+    steps too, and 1 leaves that model's dance as it is."""
+    from livedance.eval.metrics import joint_speed
+    from livedance.model.dancer import Dancer
+    from livedance.model.pieces import peak_per_minute
+
+    ck, off, song = waltz
+    f = slower(song)
+    bare = Dancer(off)
+    base = bare.generate(f, seed=0)[0]
+    set_ = Dancer(ck)
+    set_.fixed_tempo = 0.8
+    slow = set_.generate(f, seed=0)[0]
+    assert set_.tempo_rate == 0.8 and set_._clock.steps == pytest.approx(0.8 * len(f), abs=2)
+    late = slice(250, None)
+
+    def bar(j: np.ndarray) -> float:
+        return peak_per_minute(joint_speed(j[late], 25.0), 25.0, 15, 40)
+
+    assert bar(slow) / bar(base) == pytest.approx(0.8, abs=0.06), (bar(slow), bar(base))
+    assert joint_speed(slow[late], 25.0).mean() < 0.9 * joint_speed(base[late], 25.0).mean()
+    live = Dancer(ck)
+    live.reset(4)
+    steps = []
+    for k, row in enumerate(f[:600]):
+        if k == 300:
+            live.fixed_tempo = 1.25
+        steps.append(live.step(row)[0])
+    offline = Dancer(ck)
+    offline.reset(4)
+    a = offline.run(f[:300])[0]
+    offline.fixed_tempo = 1.25
+    b = offline.run(f[300:600])[0]
+    np.testing.assert_array_equal(np.stack(steps), np.concatenate([a, b]))
+    plain = bare.generate(f[:400], seed=4)[0]
+    bare.fixed_tempo = 1.0
+    np.testing.assert_array_equal(bare.generate(f[:400], seed=4)[0], plain)
+    bare.fixed_tempo = 1.25
+    fast = bare.generate(f[:400], seed=4)[0]
+    assert bare._clock.steps == pytest.approx(1.25 * 400, abs=2) and not np.allclose(fast, plain)
+    bare.fixed_tempo = None
+    assert bare.tempo_rate == 1.0
+
+
+def test_the_status_line_says_where_the_rate_was_set_by_hand(waltz) -> None:
+    from livedance.model.dancer import Dancer
+    from livedance.run.hooks import DancerOut
+
+    ck, _, _ = waltz
+    dancer = Dancer(ck)
+    out = DancerOut(dancer, [])
+    assert out.status() == "tempo 1.00x"  # a fresh stream: nothing heard yet
+    dancer.fixed_tempo = 0.8
+    assert out.status() == "tempo 0.80x set" and out.values()[0] == 0.8
+    dancer.fixed_tempo = None
+    assert out.status() == "tempo 1.00x"

@@ -14,7 +14,14 @@ from pythonosc.osc_message_builder import OscMessageBuilder
 
 from livedance.errors import DeviceError
 from livedance.model.dancer import load_dancer
-from livedance.run.control import RESET, TEMPERATURE, ControlledDancer, Controls, ControlServer
+from livedance.run.control import (
+    RESET,
+    TEMPERATURE,
+    TEMPO,
+    ControlledDancer,
+    Controls,
+    ControlServer,
+)
 from livedance.sinks.osc import OscTarget
 
 SAMPLING = {"mixtures": 2, "context": 3}
@@ -30,6 +37,7 @@ def msg(address: str, *args) -> bytes:
 class FakeDancer:
     def __init__(self) -> None:
         self.temperature = 1.0
+        self.fixed_tempo: float | None | str = "unset"
         self.resets: list[int | None] = []
         self.steps = 0
 
@@ -67,6 +75,55 @@ def test_messages_are_applied_or_counted_and_ignored(dgram, temperature, resets,
     ControlledDancer(d, c).step(np.zeros(3))
     assert (d.temperature, d.resets, d.steps) == (temperature, resets, 1)
     assert (c.counts.received, c.counts.bad, c.counts.unknown) == (1, bad, unknown)
+
+
+@pytest.mark.parametrize(
+    ("dgram", "fixed", "bad"),
+    [
+        (msg(TEMPO, 0.8), 0.8, 0),
+        (msg(TEMPO, 2), 2.0, 0),
+        (msg(TEMPO, 0.5), 0.5, 0),
+        (msg(TEMPO, 0), None, 0),  # the clock's reading again
+        (msg(TEMPO, 0.0), None, 0),
+        (msg(TEMPO, 0.3), "unset", 1),
+        (msg(TEMPO, 2.5), "unset", 1),
+        (msg(TEMPO, -0.8), "unset", 1),
+        (msg(TEMPO, float("inf")), "unset", 1),
+        (msg(TEMPO, float("nan")), "unset", 1),
+        (msg(TEMPO, "fast"), "unset", 1),
+        (msg(TEMPO, True), "unset", 1),
+        (msg(TEMPO), "unset", 1),
+        (msg(TEMPO, 0.8, 0.9), "unset", 1),
+    ],
+)
+def test_tempo_messages_set_the_rate_or_give_the_clock_back_or_are_counted(dgram, fixed, bad):
+    c = Controls()
+    c.handle(dgram)
+    d = FakeDancer()
+    ControlledDancer(d, c).step(np.zeros(3))
+    want = pytest.approx(fixed) if isinstance(fixed, float) else fixed  # OSC floats: 32 bits
+    assert d.fixed_tempo == want and (c.counts.bad, c.counts.applied) == (bad, 1 - bad)
+
+
+def test_the_tempo_control_steps_a_real_dancer_that_much_faster(tmp_path: Path) -> None:
+    """``/livedance/control/tempo 1.25`` on a model without a tempo clock: from the next frame
+    the model takes 1.25 steps a frame (the dance differs from there, not before); ``0`` steps
+    it once a frame again."""
+    d = load_dancer(tiny_checkpoint(tmp_path / "m.pt", model_args=SAMPLING))
+    feats = np.random.default_rng(1).normal(size=(60, 28)).astype(np.float32) * 5
+    plain, _ = d.generate(feats, seed=2)
+    c = Controls()
+    cd = ControlledDancer(d, c)
+    cd.reset(2)
+    first = np.stack([cd.step(f)[0] for f in feats[:20]])
+    c.handle(msg(TEMPO, 1.25))
+    rest = np.stack([cd.step(f)[0] for f in feats[20:]])
+    np.testing.assert_array_equal(first, plain[:20])
+    assert d.tempo_rate == 1.25 and d._clock.steps == 40 * 1.25
+    assert not np.allclose(rest, plain[20:])
+    c.handle(msg(TEMPO, 0))
+    cd.step(feats[0])
+    assert d.fixed_tempo is None and d.tempo_rate == 1.0
 
 
 def test_a_bundle_applies_every_message_once_before_the_next_step() -> None:
@@ -137,13 +194,15 @@ def test_session_with_a_control_port(tmp_path: Path, capsys) -> None:
     def source(dancer):
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             s.sendto(msg(TEMPERATURE, 0.2), ("127.0.0.1", port))
+            s.sendto(msg(TEMPO, 0.75), ("127.0.0.1", port))
             s.sendto(b"garbage", ("127.0.0.1", port))
         return SilentPlayback(audio, 22050)
 
     result = run_session(opts, source, HoldUntilHeard())
     dancer = result.session.dancer
     assert dancer.temperature == pytest.approx(0.2) and dancer._seed == 5
-    assert "1 of 2 messages ignored (1 bad, 0 unknown)" in capsys.readouterr().err
+    assert dancer.fixed_tempo == pytest.approx(0.75) and dancer.tempo_rate == pytest.approx(0.75)
+    assert "1 of 3 messages ignored (1 bad, 0 unknown)" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
@@ -155,6 +214,9 @@ def test_session_with_a_control_port(tmp_path: Path, capsys) -> None:
         (["play", "x.wav", "--temperature", "nan"], "--temperature"),
         (["replay", "x.wav", "--temperature", "11"], "--temperature"),
         (["play", "x.wav", "--seed", "-2"], "--seed"),
+        (["live", "--tempo-rate", "0.3"], "--tempo-rate"),
+        (["play", "x.wav", "--tempo-rate", "nan"], "--tempo-rate"),
+        (["replay", "x.wav", "--tempo-rate", "3"], "--tempo-rate"),
     ],
 )
 def test_bad_control_flags_are_one_line_errors(args, words, capsys) -> None:
@@ -183,3 +245,33 @@ def test_replay_seed_and_temperature(tmp_path: Path) -> None:
     c, cold = replay("c", "--seed", "4"), replay("d", "--temperature", "0")
     np.testing.assert_array_equal(a, b)  # the defaults: temperature 1
     assert np.abs(a - c).mean() > 0 and np.abs(a - cold).mean() > 0
+
+
+def test_replay_tempo_rate(tmp_path: Path) -> None:
+    """``replay --tempo-rate``: as many poses as without it; 1 gives the dance as it is (the
+    tiny model has no tempo clock), 0.8 another, with one song and with several (``--jobs``)."""
+    from helpers import write_wav
+
+    from livedance.cli.main import main
+
+    songs = [write_wav(tmp_path / f"{n}.wav", music(4.0, 22050), 22050) for n in ("a", "b")]
+    model = tiny_checkpoint(tmp_path / "m.pt", model_args=SAMPLING)
+
+    def replay(name: str, *extra: str) -> np.ndarray:
+        out = tmp_path / f"{name}.npz"
+        argv = ["replay", str(songs[0]), "--model", str(model), "--out", str(out), "--quiet"]
+        assert main([*argv, *extra]) == 0
+        return np.load(out)["poses"]
+
+    plain, one, slow = (
+        replay("p"),
+        replay("o", "--tempo-rate", "1"),
+        replay("s", "--tempo-rate", "0.8"),
+    )
+    np.testing.assert_array_equal(plain, one)
+    assert slow.shape == plain.shape and np.abs(slow - plain).mean() > 0
+    out = tmp_path / "batch"
+    out.mkdir()
+    argv = ["replay", *map(str, songs), "--model", str(model), "--out-dir", str(out), "--quiet"]
+    assert main([*argv, "--tempo-rate", "0.8", "--jobs", "2"]) == 0
+    np.testing.assert_array_equal(np.load(out / "a.npz")["poses"], slow)

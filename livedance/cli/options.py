@@ -240,14 +240,25 @@ def add_temperature(p: argparse.ArgumentParser) -> None:
 
 
 def add_tempo_follow(p: argparse.ArgumentParser) -> None:
+    """``--no-tempo-follow`` and ``--tempo-rate R``: how fast the dance steps."""
+    from livedance.model.clock import MAX_FIXED, MIN_FIXED
+
     p.add_argument("--no-tempo-follow", dest="tempo_follow", action="store_false",
                    help="the tempo clock off: dance at the training songs' tempo even where a "
                    "waltz is played faster or slower (the default model follows such a waltz "
                    "once it has heard it for 30 s)")  # fmt: skip
+    p.add_argument("--tempo-rate", type=number_type("--tempo-rate", lo=MIN_FIXED, hi=MAX_FIXED),
+                   default=None, metavar="R",
+                   help=f"the music is R times as fast as the training songs' ({MIN_FIXED:g}-"
+                   f"{MAX_FIXED:g}; e.g. 0.8 for a waltz a DJ plays at 0.8): the dance steps R "
+                   "times as often, hearing the tempo it learnt, from the first frame and "
+                   "whatever the tempo clock reads; for music the clock does not follow "
+                   "(another genre, a fast waltz it hears as a rumba) or follows wrongly. Any "
+                   "model (default: the clock's reading)")  # fmt: skip
 
 
 def add_sampling(p: argparse.ArgumentParser) -> None:
-    """``--temperature T``, ``--seed N`` and ``--no-tempo-follow`` of a sampling model."""
+    """``--temperature T``, ``--seed N``, ``--no-tempo-follow`` and ``--tempo-rate R``."""
     add_temperature(p)
     add_seed(p, "the dance's random draws")
     add_tempo_follow(p)
@@ -374,6 +385,7 @@ def show_options(args: argparse.Namespace) -> dict:
         "background": getattr(args, "background", None),
         "fullscreen": bool(getattr(args, "fullscreen", False)),
         "tempo_follow": bool(getattr(args, "tempo_follow", True)),
+        "tempo_rate": getattr(args, "tempo_rate", None),
         "monitor": getattr(args, "monitor", None),
     }
 

@@ -55,6 +55,7 @@ def _replay_one(args: argparse.Namespace, song) -> int:
     dancer = load_dancer(args.model or DEFAULT_MODEL)
     dancer.temperature = args.temperature
     dancer.tempo_follow = args.tempo_follow
+    dancer.fixed_tempo = args.tempo_rate
     rep = replay_song(song, dancer, start=args.start, duration=args.duration, seed=args.seed,
                       progress=not args.quiet)  # fmt: skip
     written = write_outputs(rep, dancer, out, video, size, progress=not args.quiet, view=view)
@@ -83,7 +84,7 @@ def _replay_batch(args: argparse.Namespace, songs) -> int:
     items = replay_many(
         songs, model, out_dir, fmt=args.format or "npz", videos=args.videos,
         size=even_size(args.size), seed=args.seed, temperature=args.temperature,
-        tempo_follow=args.tempo_follow, start=args.start, duration=args.duration,
+        tempo_follow=args.tempo_follow, tempo_rate=args.tempo_rate, start=args.start, duration=args.duration,
         jobs=args.jobs, progress=not args.quiet,
     )  # fmt: skip
     done = [i for i in items if not i.error]

@@ -22,6 +22,10 @@ strength, and steps the model that many times as often:
   or 1 where it is within ``DEAD`` of 1 (the training tempo: the dance is then the model's own,
   bit for bit). Where the genre heard is not followed or is in doubt, the rate goes back to 1;
   otherwise it is held.
+- **A rate set by hand** (``fixed``: ``--tempo-rate``, ``/livedance/control/tempo``): the
+  model is stepped at that rate from the next frame, whatever the readings say (they go on, so
+  that clearing it goes back at once to what they agree on); any genre, and any model. With
+  ``follow`` off (``--no-tempo-follow``) nothing is read, and the rate is 1 unless set by hand.
 - **The stepping.** At rate r the model takes r internal steps a frame on average: internal
   step i is at internal time i, and frame t is shown at internal time tau_t = tau_{t-1} + r,
   the pose between the two internal steps about it (linear, exact at integer times). Each
@@ -55,6 +59,7 @@ DEAD = 0.07  # a rate within this of 1 is danced at 1: the training waltzes' own
 MIN_SCORE = 0.5  # the least correlation of a reading that counts
 MIN_SHARE = 0.5  # the least share of the steady genre reading its genre must have
 RELIABLE = 0.75  # the least share of training windows read right for a genre to be followed
+MIN_FIXED, MAX_FIXED = 0.5, 2.0  # the rates that may be set by hand (``TempoClock.fixed``)
 ROOT_DELTAS = ("root_dx", "root_dz", "root_dyaw")  # channels that are changes per frame
 
 _LOGLAG = np.exp(np.linspace(np.log(LAG_MIN), np.log(LAG_MAX), BINS))
@@ -115,6 +120,17 @@ def read_rate(template: np.ndarray, profile: np.ndarray) -> tuple[float, float]:
     return float(np.exp(-(k - SHIFTS) * _STEP)), 0.0 if edge else float(sc[k])
 
 
+def fixed_rate(value: float | None) -> float | None:
+    """A rate to set by hand, checked: None, or a float from ``MIN_FIXED`` to ``MAX_FIXED``
+    (ValueError otherwise, naming it)."""
+    if value is None:
+        return None
+    rate = float(value)
+    if not MIN_FIXED <= rate <= MAX_FIXED:  # NaN too
+        raise ValueError(f"a tempo rate must be from {MIN_FIXED:g} to {MAX_FIXED:g}, not {value!r}")
+    return rate
+
+
 _warm = False
 
 
@@ -138,7 +154,11 @@ class TempoClock:
         names: Sequence[str],
         feature_mean: np.ndarray,
         feature_std: np.ndarray,
+        *,
+        follow: bool = True,
+        fixed: float | None = None,
     ) -> None:
+        self.follow = bool(follow)  # the readings set the rate (else 1, or the rate set by hand)
         self.templates = np.asarray(templates, np.float64)  # (G, BINS)
         self.genres = np.asarray(genres, np.float64) > 0  # (G,): followed
         names = list(names)
@@ -151,20 +171,47 @@ class TempoClock:
         self.ring = np.zeros(WINDOW, np.float64)  # the onset strength: frame n at n % WINDOW
         self.seen = 0  # frames pushed
         self.readings: list[float | None] = []  # the last AGREE readings (None: not counted)
-        self.rate = 1.0
+        self.heard = 1.0  # the rate the readings agree on (1 where they do not, or not followed)
+        self._fixed: float | None = None
+        self.rate = 1.0  # the rate the model is stepped at now: the one set by hand, else heard
+        self.fixed = fixed
         self.tau = -1.0  # the internal time of the frame last shown
         self.steps = 0  # internal steps taken
         self.last: np.ndarray | None = None  # the last two internal poses (2, P), newest last
         self.pending: np.ndarray | None = None  # impulses of frames not heard yet (normalised)
         _warm_up()
 
+    @property
+    def fixed(self) -> float | None:
+        """The rate set by hand (``MIN_FIXED``..``MAX_FIXED``), or None: the readings' rate
+        (``heard``) where the clock follows the music, else 1. Settable between any two frames:
+        the next frame is stepped at it."""
+        return self._fixed
+
+    @fixed.setter
+    def fixed(self, value: float | None) -> None:
+        self._fixed = fixed_rate(value)
+        self._set_rate()
+
+    def _set_rate(self) -> None:
+        """The rate stepped at: the one set by hand, else the one heard where following."""
+        if self._fixed is not None:
+            self.rate = self._fixed
+        else:
+            self.rate = self.heard if self.follow else 1.0
+
     def _read(self, genre_avg: np.ndarray) -> None:
         """A reading of the last ``WINDOW`` frames, with the genre the steady reading names;
-        sets the rate."""
+        sets the rate heard."""
+        self._hear(genre_avg)
+        self._set_rate()
+
+    def _hear(self, genre_avg: np.ndarray) -> None:
+        """``_read``'s reading and agreement: sets ``heard``."""
         total = float(genre_avg.sum()) if len(genre_avg) else 0.0
         g = int(np.argmax(genre_avg)) if total > 0 else -1
         if g < 0 or not self.genres[g] or genre_avg[g] < MIN_SHARE * total:
-            self.readings, self.rate = [], 1.0  # a genre not followed, or in doubt: own pace
+            self.readings, self.heard = [], 1.0  # a genre not followed, or in doubt: own pace
             return
         if self.seen < WINDOW:  # the frames heard so far
             ring = self.ring[: self.seen]
@@ -176,7 +223,7 @@ class TempoClock:
         if len(r) == AGREE and all(v is not None for v in r):
             m = float(np.median(r))
             if all(abs(v / m - 1.0) < AGREE_TOL for v in r):
-                self.rate = m if abs(m - 1.0) > DEAD else 1.0
+                self.heard = m if abs(m - 1.0) > DEAD else 1.0
 
     def _heard(self, x: np.ndarray, rate: float, first: bool) -> np.ndarray:
         """The normalised frame ``x`` (F,) as an internal step hears it at ``rate``: the tempo
@@ -229,8 +276,8 @@ class TempoClock:
         return np.concatenate(poses), rates
 
     def _reading_due(self) -> bool:
-        """Whether a reading comes before the next frame."""
-        return self.seen >= FIRST and self.seen % HOP == 0
+        """Whether a reading comes before the next frame (never where not following)."""
+        return self.follow and self.seen >= FIRST and self.seen % HOP == 0
 
     def _at_own_pace(self) -> bool:
         """Rate 1, on the whole frames, nothing pending: the next frames are one step each."""
@@ -299,13 +346,16 @@ __all__ = [
     "DEAD",
     "FIRST",
     "HOP",
+    "MAX_FIXED",
     "MAX_RATE",
+    "MIN_FIXED",
     "MIN_SCORE",
     "MIN_SHARE",
     "RELIABLE",
     "ROOT_DELTAS",
     "TempoClock",
     "WINDOW",
+    "fixed_rate",
     "lag_profile",
     "read_rate",
     "shift_scores",

@@ -12,7 +12,7 @@ import numpy as np
 from livedance.features import FeatureConfig
 from livedance.model import DEFAULT_MODEL
 from livedance.model.checkpoint import Checkpoint, load_checkpoint
-from livedance.model.clock import ROOT_DELTAS, TempoClock
+from livedance.model.clock import BINS, ROOT_DELTAS, TempoClock, fixed_rate
 from livedance.model.config import ModelConfig
 from livedance.model.faststep import FAST_ARCHS, FastState, FastStep
 from livedance.model.poses import RootState, decode_channels, decode_frame, pose_channel_names
@@ -79,6 +79,7 @@ class Dancer:
         self._context: ContextState | None = None
         self._clock: TempoClock | None = None
         self._follow = True  # the tempo clock on where the model has one (tempo_follow)
+        self._fixed_tempo: float | None = None  # a rate set by hand (``fixed_tempo``)
         names = pose_channel_names(self.skeleton)
         self._root_deltas = np.array([names.index(n) for n in ROOT_DELTAS if n in names], np.int64)
         codes = (ckpt.training or {}).get("genres") or ()
@@ -155,6 +156,42 @@ class Dancer:
         self._follow = bool(value)
 
     @property
+    def fixed_tempo(self) -> float | None:
+        """A rate set by hand (``clock.MIN_FIXED``..``clock.MAX_FIXED``, 0.5-2): the model is
+        stepped that many times a frame whatever the tempo clock reads (a waltz a DJ plays at 0.8,
+        a fast waltz the clock does not follow, another genre, any model), or None: the clock's
+        reading where it follows (``tempo_follow``), else 1. Settable between any two frames;
+        kept across ``reset``."""
+        return self._fixed_tempo
+
+    @fixed_tempo.setter
+    def fixed_tempo(self, value: float | None) -> None:
+        self._fixed_tempo = fixed_rate(value)  # ValueError for a rate out of range
+        self._apply_fixed()
+
+    def _apply_fixed(self) -> None:
+        """Hand ``fixed_tempo`` to the stream's clock (one started here where it has none)."""
+        if self._clock is None and self._fixed_tempo is not None:
+            self._clock = self._new_clock()  # the stream goes on; its clock starts here
+        if self._clock is not None:
+            self._clock.fixed = self._fixed_tempo
+
+    def _new_clock(self) -> TempoClock:
+        """A tempo clock for this stream: following the music where the model has its tables
+        and ``tempo_follow`` is on, else stepping at the rate set by hand (or 1)."""
+        w = self.checkpoint.weights
+        follow = bool(self.config.tempo_follow) and self._follow
+        return TempoClock(
+            w["tempo_template"] if follow else np.zeros((1, BINS)),
+            w["tempo_genres"] if follow else np.zeros(1),
+            self.feature_config.names,
+            self._fmean,
+            self._fstd,
+            follow=follow,
+            fixed=self._fixed_tempo,
+        )
+
+    @property
     def temperature(self) -> float:
         """Sampling temperature: 1 samples the learnt distribution, lower is calmer and closer
         to the likeliest pose, 0 deterministic. Settable between any two frames."""
@@ -199,18 +236,8 @@ class Dancer:
             if cfg.context
             else None
         )
-        w = self.checkpoint.weights
-        self._clock = (
-            TempoClock(
-                w["tempo_template"],
-                w["tempo_genres"],
-                self.feature_config.names,
-                self._fmean,
-                self._fstd,
-            )  # fmt: skip
-            if cfg.tempo_follow and self._follow
-            else None
-        )
+        follow = cfg.tempo_follow and self._follow
+        self._clock = self._new_clock() if follow or self._fixed_tempo is not None else None
         self.root_state = RootState()
 
     def snapshot(self) -> tuple:
@@ -221,7 +248,7 @@ class Dancer:
     def restore(self, snap: tuple) -> None:
         """Go back to a ``snapshot`` of this stream: the frames stepped since leave no trace in
         the model, its draws or its music context. The root goes on from where it is, and the
-        temperature set now is kept. After a ``reset`` since the snapshot, nothing changes (the
+        temperature and the tempo rate set now (``fixed_tempo``) are kept. After a ``reset`` since the snapshot, nothing changes (the
         new stream is not taken back to the old one's state)."""
         stream, state = snap
         if stream != self._stream:
@@ -229,6 +256,7 @@ class Dancer:
         self.state, self._draws, self._context, self._clock = copy.deepcopy(state)
         if isinstance(self.state, FastState):
             self.state.temperature[0] = self._temperature
+        self._apply_fixed()
 
     def music_genre(self, features: np.ndarray) -> np.ndarray:
         """What the model's music genre estimator hears in raw features (T, F), frame by frame

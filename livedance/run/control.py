@@ -6,6 +6,9 @@ Listens on 127.0.0.1 only (nothing listens unless asked) for:
   (a float or int >= 0; 0 is calm and deterministic, 1 the learnt spread);
 - ``/livedance/control/reset [i]``: a fresh dance from the next frame on (model state, root
   back at the origin), with seed ``i`` when given, else the current seed;
+- ``/livedance/control/tempo f``: the dance stepped that many times as fast as the training
+  songs from the next frame on (0.5 to 2, as ``--tempo-rate``), whatever the tempo clock reads;
+  0 gives the clock its reading back (``Dancer.fixed_tempo`` None);
 - ``/livedance/control/meta``: send ``/livedance/meta`` now (a receiver that just started asks
   for the joint names instead of waiting for the next second).
 
@@ -23,10 +26,12 @@ import threading
 from dataclasses import dataclass
 
 from livedance.errors import DeviceError
+from livedance.model.clock import MAX_FIXED, MIN_FIXED
 
 TEMPERATURE = "/livedance/control/temperature"
 RESET = "/livedance/control/reset"
 META = "/livedance/control/meta"
+TEMPO = "/livedance/control/tempo"
 MAX_TEMPERATURE = 10.0
 
 
@@ -48,6 +53,7 @@ class Controls:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._temperature: float | None = None
+        self._tempo: tuple[bool, float | None] = (False, None)  # (asked, the rate; None: read)
         self._reset: tuple[bool, int | None] = (False, None)
         self._meta = False
         self.on_meta = None  # called (model thread) when /livedance/control/meta was asked for
@@ -68,14 +74,19 @@ class Controls:
 
     def _message(self, address: str, args: list) -> None:
         if address == TEMPERATURE:
-            ok = len(args) == 1 and isinstance(args[0], (int, float))
-            ok = ok and not isinstance(args[0], bool)
-            t = float(args[0]) if ok else math.nan
+            t = _number(args)
             if not (0.0 <= t <= MAX_TEMPERATURE):
                 self.counts.bad += 1
                 return
             with self._lock:
                 self._temperature = t
+        elif address == TEMPO:
+            r = _number(args)
+            if not (r == 0.0 or MIN_FIXED <= r <= MAX_FIXED):
+                self.counts.bad += 1
+                return
+            with self._lock:
+                self._tempo = (True, r or None)
         elif address == RESET:
             if not args:
                 seed = None
@@ -104,14 +115,23 @@ class Controls:
         """Hand the pending changes to ``dancer`` (on the model thread, between frames)."""
         with self._lock:
             t, self._temperature = self._temperature, None
+            (tempo, rate), self._tempo = self._tempo, (False, None)
             (reset, seed), self._reset = self._reset, (False, None)
             meta, self._meta = self._meta, False
         if meta and self.on_meta is not None:
             self.on_meta()
         if t is not None:
             dancer.temperature = t
+        if tempo:
+            dancer.fixed_tempo = rate
         if reset:
             dancer.reset(seed)
+
+
+def _number(args: list) -> float:
+    """The one number a message carries (an OSC float or int), else NaN."""
+    ok = len(args) == 1 and isinstance(args[0], (int, float)) and not isinstance(args[0], bool)
+    return float(args[0]) if ok else math.nan
 
 
 class ControlledDancer:
@@ -175,4 +195,12 @@ class ControlServer:
         self.sock.close()
 
 
-__all__ = ["RESET", "TEMPERATURE", "ControlCounts", "ControlServer", "ControlledDancer", "Controls"]
+__all__ = [
+    "RESET",
+    "TEMPERATURE",
+    "TEMPO",
+    "ControlCounts",
+    "ControlServer",
+    "ControlledDancer",
+    "Controls",
+]

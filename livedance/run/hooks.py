@@ -139,10 +139,12 @@ class DancerOut:
         return joints, root
 
     def status(self) -> str:
-        """The status line's part: the genre heard, with its weight, and the dancer's tempo."""
+        """The status line's part: the genre heard, with its weight, and the dancer's tempo
+        (``set`` after it where the rate was set by hand: ``Dancer.fixed_tempo``)."""
         rate, genre, weight = self.values()
         heard = f"hears {self.names[genre]} {weight:.2f}, " if genre >= 0 else ""
-        return f"{heard}tempo {rate:.2f}x"
+        fixed = getattr(self.dancer, "fixed_tempo", None) is not None
+        return f"{heard}tempo {rate:.2f}x{' set' if fixed else ''}"
 
 
 class PoseChain:

@@ -274,13 +274,16 @@ def batch_outputs(song: Path, out_dir: Path, fmt: str, videos: bool) -> tuple[Pa
 _worker_dancer = None
 
 
-def _batch_init(model: str, temperature: float = 1.0, tempo_follow: bool = True) -> None:
+def _batch_init(
+    model: str, temperature: float = 1.0, tempo_follow: bool = True, tempo_rate: float | None = None
+) -> None:
     global _worker_dancer
     from livedance.model.dancer import load_dancer
 
     _worker_dancer = load_dancer(model)
     _worker_dancer.temperature = temperature
     _worker_dancer.tempo_follow = tempo_follow
+    _worker_dancer.fixed_tempo = tempo_rate
 
 
 def _batch_one(args: tuple) -> BatchItem:
@@ -308,6 +311,7 @@ def replay_many(
     seed: int = 0,
     temperature: float = 1.0,
     tempo_follow: bool = True,
+    tempo_rate: float | None = None,
     start: float = 0.0,
     duration: float | None = None,
     jobs: int = 1,
@@ -339,14 +343,15 @@ def replay_many(
     items: list[BatchItem] = []
     try:
         if jobs <= 1:
-            _batch_init(str(model), temperature, tempo_follow)
+            _batch_init(str(model), temperature, tempo_follow, tempo_rate)
             results = map(_batch_one, tasks)
             pool = None
         else:
             # spawn, not fork: the parent already runs threads (numba, torch, tqdm)
             ctx = multiprocessing.get_context("spawn")
             pool = ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_batch_init,
-                                       initargs=(str(model), temperature, tempo_follow))  # fmt: skip
+                                       initargs=(str(model), temperature, tempo_follow,
+                                                 tempo_rate))  # fmt: skip
             results = pool.map(_batch_one, tasks)
         for item in results:
             items.append(item)

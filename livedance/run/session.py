@@ -629,6 +629,7 @@ class SessionOptions:
     seed: int = 0  # seed of a sampling model's draws (the same seed, the same dance)
     temperature: float = 1.0  # sampling temperature (0: calm and deterministic)
     tempo_follow: bool = True  # the dance follows the music's tempo (a model with a tempo clock)
+    tempo_rate: float | None = None  # a tempo rate set by hand (Dancer.fixed_tempo); None: read
     control_port: int | None = None  # OSC control input on 127.0.0.1 (run.control); None: none
     gate_db: float | None = None  # rest in silence below this input level (run.gate); None: off
     gain_db: float = 0.0  # input gain before the features (quiet inputs)
@@ -719,6 +720,7 @@ def run_session(
     dancer = load_dancer(model_path)
     dancer.temperature = opts.temperature
     dancer.tempo_follow = opts.tempo_follow
+    dancer.fixed_tempo = opts.tempo_rate
     dancer.reset(opts.seed)  # Session.start's reset() keeps this seed
     source = renderer = session = control = None
     sinks: list[Sink] = []
