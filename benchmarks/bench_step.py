@@ -15,11 +15,15 @@ draw's priors that read the music's genre then act as they do live (the shipped 
 prior only while a waltz is heard). ``--rate R`` plays that song R times as fast (its features
 stretched, ``train.augment.stretch_features``), so that the shipped model's tempo clock
 (``livedance.model.clock``) steps the network about R times a frame once it has read
-the rate, as live. Targets for ``lstm-sa``: p99 < 2 ms, generation >= 200x real time.
+the rate, as live. ``--tempo-rate R`` sets the rate by hand (``Dancer.fixed_tempo``, live's
+``--tempo-rate``): the network is stepped R times a frame from the first (2, the most a
+performer may set, is the dearest). Targets for ``lstm-sa``: p99 < 2 ms, generation >= 200x real time.
 
     .venv/bin/python benchmarks/bench_step.py [--steps 10000] [--archs lstm-sa,cnn]
     .venv/bin/python benchmarks/bench_step.py --model models/lstm-sa-sampling-dwm23.pt \
         --no-torch --steps 5000 --song ../shared/data/dwm/DANCE_W_14/audio.mp3 [--rate 1.25]
+    .venv/bin/python benchmarks/bench_step.py --model models/lstm-sa-sampling-dwm23.pt \
+        --no-torch --steps 5000 --tempo-rate 2
 
 The machine is shared: run it when it is quiet, and read ``load`` in the header.
 """
@@ -43,6 +47,7 @@ from livedance.data.cache import cached_features  # noqa: E402
 from livedance.errors import LivedanceError  # noqa: E402
 from livedance.features import FeatureConfig  # noqa: E402
 from livedance.model.checkpoint import Normalisation, save_checkpoint  # noqa: E402
+from livedance.model.clock import MAX_FIXED, MIN_FIXED  # noqa: E402
 from livedance.model.dancer import load_dancer  # noqa: E402
 from livedance.model.network import ARCHS, DanceModel, ModelConfig  # noqa: E402
 from livedance.model.poses import pose_channel_names  # noqa: E402
@@ -79,8 +84,10 @@ def bench(
     fast: bool = True,
     song: Path | None = None,
     rate: float = 1.0,
+    tempo_rate: float | None = None,
 ) -> dict[str, float]:
     dancer = load_dancer(path, threads=1, fast=fast)
+    dancer.fixed_tempo = tempo_rate  # kept across the resets
     n = max(steps, 1000)
     if song is None:
         feats = np.random.default_rng(0).normal(size=(n, dancer.feature_config.dim))
@@ -127,15 +134,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-torch", action="store_true", help="skip the PyTorch-step row of lstm-sa")
     ap.add_argument("--song", type=Path, help="step this song's features instead of noise")
     ap.add_argument("--rate", type=float, default=1.0, help="play --song this many times as fast")
+    ap.add_argument("--tempo-rate", type=float, help="step at this rate set by hand (0.5-2)")
     args = ap.parse_args(argv)
     if not (args.rate > 0 and np.isfinite(args.rate)) or (args.rate != 1.0 and not args.song):
         print(f"livedance: error: --rate {args.rate} needs --song and a positive number",
               file=sys.stderr)  # fmt: skip
         return 2
+    if args.tempo_rate is not None and not MIN_FIXED <= args.tempo_rate <= MAX_FIXED:
+        print(f"livedance: error: --tempo-rate {args.tempo_rate} must be from {MIN_FIXED:g} to "
+              f"{MAX_FIXED:g}", file=sys.stderr)  # fmt: skip
+        return 2
     load = os.getloadavg()[0]
     music = f"the features of {args.song}" if args.song else "seeded noise as features"
     if args.rate != 1.0:
         music += f" played {args.rate:g} times as fast"
+    if args.tempo_rate is not None:
+        music += f", the tempo rate set to {args.tempo_rate:g}"
     print(
         f"torch {torch.__version__}, 1 thread, {os.cpu_count()} CPUs, load {load:.2f}, "
         f"{args.steps} steps, {music}"
@@ -156,7 +170,8 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append((f"{name}/torch", False))  # the same network on DanceModel.step
             for label, fast in rows:
                 try:
-                    r = bench(path, args.steps, args.seconds, fast, args.song, args.rate)
+                    r = bench(path, args.steps, args.seconds, fast, args.song, args.rate,
+                              args.tempo_rate)  # fmt: skip
                 except (LivedanceError, OSError) as err:  # an unreadable song or checkpoint
                     print(f"livedance: error: {err}", file=sys.stderr)
                     return 2

@@ -38,6 +38,13 @@ waltz of the data, each from the first 10 s on:
    on what share of their frames and at what rate. The training songs are among them (their
    music made the clock's tables; the motion excerpts, 40 s to 1.5 minutes, are a part of each
    song): a wrong rate at a song's own tempo is a lock a listener would see.
+8. **The rate set by hand** (``--tempo-rate``, ``Dancer.fixed_tempo``; measurement 6's audio,
+   seed 0): each held-out waltz's audio played 0.8 and 1.25 times as fast, danced with the tempo
+   clock as it reads and with the rate set to the speed played, from the first frame: the
+   generated bar and mean joint speed from 10 s in against the song's at its own tempo, and the
+   share of those frames on which the steady genre reading names the waltz. The network hears
+   the music through the internal steps, so at the rate set a fast waltz sounds to the music
+   genre estimator as the training waltzes do.
 5. **Can the music tell the bar?** (every waltz of the data, no model): the strongest repeat of
    a music feature (the loudness, ``log_rms``, and the onset strength) between 20 and 40 per
    minute, over the song from 10 s in and over 20-s windows every 10 s, against the real
@@ -227,6 +234,21 @@ def music_bar(seqs: list, column: int, fps: float) -> tuple[int, float]:
     return songs, float(np.mean(windows)) if windows else float("nan")
 
 
+def hand_set(dancer, features: np.ndarray, rate: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Measurement 8: the joints of a stream (seed 0) with the tempo rate set to ``rate`` (None:
+    the clock's reading), and each frame's genre heard (its index in ``Dancer.genres``)."""
+    dancer.fixed_tempo = rate
+    try:
+        dancer.reset(0)
+        joints, genre = [], []
+        for a in range(0, len(features), 25):  # the genre heard once a second
+            joints.append(dancer.run(features[a : a + 25])[0])
+            genre += [dancer.genre_heard[0]] * len(joints[-1])
+    finally:
+        dancer.fixed_tempo = None
+    return np.concatenate(joints), np.array(genre)
+
+
 def every_song(dancer, data: str, log=print) -> dict:
     """Measurement 7: {(song, speed): (share of frames off 1, median rate there)} over every
     song's whole audio at its own tempo, and every waltz's at ``RATES`` too (seed 0)."""
@@ -336,11 +358,12 @@ def study(model_path: str, data: str, seeds: int, log=print, every: bool = False
     log("\n6. the music itself played faster or slower (each held-out waltz's audio file, seed 0, "
         "through the live extractor): the frames the clock steps off 1 (its median rate there), "
         f"and the generated bar from {LOCKED / fps:.0f} s in against that at 1")  # fmt: skip
-    out["heard"] = {}
+    out["heard"], audio = {}, {}
     for s in held:
         cells, bar1 = [], None
         for speed in (1.0, *RATES):
             feats = heard_at(Path(data) / s.name / "audio.mp3", speed, dancer.feature_config)
+            audio[s.name, speed] = feats
             joints, rates = clocked(dancer, feats, 0)
             bar = peak_per_minute(metrics.joint_speed(joints, fps)[LOCKED:], fps)
             bar1 = bar if speed == 1.0 else bar1
@@ -349,6 +372,7 @@ def study(model_path: str, data: str, seeds: int, log=print, every: bool = False
             at = f" at {np.median(moved):.3f}" if len(moved) else ""
             cells.append(f"{speed:g}: {len(moved) / len(rates):.0%}{at}, bar {bar / bar1:.2f}")
         log(f"   {s.name}: " + "; ".join(cells))
+    out["hand_set"] = hand_set_table(dancer, held, audio, log)
     if every:
         log("\n7. every song's whole audio (seed 0, through the live extractor), every waltz's "
             "also played faster or slower: the songs on which the tempo clock steps off 1, the "
@@ -364,6 +388,37 @@ def study(model_path: str, data: str, seeds: int, log=print, every: bool = False
         out["music_bar"][name] = (songs, share)
         log(f"   {name}: the whole song on {songs} of {len(waltzes)}; "
             f"{share:.0%} of the 20-s windows")  # fmt: skip
+    return out
+
+
+def hand_set_table(dancer, held: list, audio: dict, log=print) -> dict:
+    """Measurement 8 over ``held`` (``audio``: measurement 6's features by (song, speed)):
+    per speed, with the clock and with the rate set, the medians over the songs of the bar and
+    the mean joint speed against the song's at its own tempo, and the mean share of the frames
+    heard as a waltz, all from 10 s in."""
+    fps = dancer.fps
+    waltz = dancer.genres.index("W")
+    log("\n8. the rate set by hand (--tempo-rate, seed 0; measurement 6's audio): the generated "
+        "bar and mean joint speed from 10 s in against the song's at its own tempo, and the "
+        "frames heard as a waltz (medians over the songs; the frames: their mean)")  # fmt: skip
+    log("| played | the tempo clock: bar | speed | heard as a waltz | the rate set: bar | speed "
+        "| heard as a waltz |")  # fmt: skip
+    log("|---|---:|---:|---:|---:|---:|---:|")
+    out = {}
+    for speed in RATES:
+        cells = {"clock": [], "set": []}
+        for s in held:
+            j1, _ = hand_set(dancer, audio[s.name, 1.0], None)
+            v1 = metrics.joint_speed(j1, fps)[SKIP:]
+            for form, rate in (("clock", None), ("set", speed)):
+                joints, genre = hand_set(dancer, audio[s.name, speed], rate)
+                v = metrics.joint_speed(joints, fps)[SKIP:]
+                bar = peak_per_minute(v, fps) / peak_per_minute(v1, fps)
+                cells[form].append((bar, v.mean() / v1.mean(), np.mean(genre[SKIP:] == waltz)))
+        out[speed] = {k: (float(np.median([c[0] for c in v])), float(np.median([c[1] for c in v])),
+                          float(np.mean([c[2] for c in v]))) for k, v in cells.items()}  # fmt: skip
+        row = " | ".join(f"{b:.3f} | {v:.3f} | {w:.0%}" for b, v, w in out[speed].values())
+        log(f"| {speed:g} times as fast | {row} |")
     return out
 
 
