@@ -105,16 +105,23 @@ def test_tempo_messages_set_the_rate_or_give_the_clock_back_or_are_counted(dgram
     assert d.fixed_tempo == want and (c.counts.bad, c.counts.applied) == (bad, 1 - bad)
 
 
+def steered(tmp_path: Path, n: int, seed: int, noise: int) -> tuple:
+    """A tiny sampling dancer behind controls: (dancer, n frames of seeded noise, its dance of
+    them from a fresh stream with ``seed``, the controls, the controlled dancer reset to it)."""
+    d = load_dancer(tiny_checkpoint(tmp_path / "m.pt", model_args=SAMPLING))
+    feats = np.random.default_rng(noise).normal(size=(n, 28)).astype(np.float32) * 5
+    plain, _ = d.generate(feats, seed=seed)
+    c = Controls()
+    cd = ControlledDancer(d, c)
+    cd.reset(seed)
+    return d, feats, plain, c, cd
+
+
 def test_the_tempo_control_steps_a_real_dancer_that_much_faster(tmp_path: Path) -> None:
     """``/livedance/control/tempo 1.25`` on a model without a tempo clock: from the next frame
     the model takes 1.25 steps a frame (the dance differs from there, not before); ``0`` steps
     it once a frame again."""
-    d = load_dancer(tiny_checkpoint(tmp_path / "m.pt", model_args=SAMPLING))
-    feats = np.random.default_rng(1).normal(size=(60, 28)).astype(np.float32) * 5
-    plain, _ = d.generate(feats, seed=2)
-    c = Controls()
-    cd = ControlledDancer(d, c)
-    cd.reset(2)
+    d, feats, plain, c, cd = steered(tmp_path, 60, seed=2, noise=1)
     first = np.stack([cd.step(f)[0] for f in feats[:20]])
     c.handle(msg(TEMPO, 1.25))
     rest = np.stack([cd.step(f)[0] for f in feats[20:]])
@@ -142,12 +149,7 @@ def test_a_bundle_applies_every_message_once_before_the_next_step() -> None:
 
 
 def test_controls_steer_a_real_sampling_dancer(tmp_path: Path) -> None:
-    d = load_dancer(tiny_checkpoint(tmp_path / "m.pt", model_args=SAMPLING))
-    feats = np.random.default_rng(0).normal(size=(40, 28)).astype(np.float32) * 5
-    first, _ = d.generate(feats, seed=3)
-    c = Controls()
-    cd = ControlledDancer(d, c)
-    cd.reset(3)
+    d, feats, first, c, cd = steered(tmp_path, 40, seed=3, noise=0)
     for f in feats[:20]:
         cd.step(f)
     c.handle(msg(RESET, 3))  # start over: the same dance again
