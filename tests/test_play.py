@@ -82,13 +82,16 @@ def test_play_silent_runs_at_real_time(song, model):
     t0 = time.monotonic()
     try:
         r = play([str(song), "--duration", str(SECONDS), "--headless", "--silent", "--quiet",
-                  "--model", str(model), "--osc", f"127.0.0.1:{rx.port}"])  # fmt: skip
+                  "--model", str(model), "--osc", f"127.0.0.1:{rx.port}",
+                  "--tempo-rate", "0.8"])  # fmt: skip
     finally:
         time.sleep(0.2)
         rx.close()
     assert r.returncode == 0, r.stderr
     assert time.monotonic() - t0 >= SECONDS
-    check_pace(rx.frames())
+    check_pace(rx.frames())  # a rate set by hand steps the model, not the frames
+    rates = {round(args[0], 6) for _, _, args in rx.messages("/livedance/dancer")}
+    assert rates == {0.8}  # from the first frame (a float32 on the wire)
     # even pacing, not bursts at block arrivals (benchmarks/bench_play.py measures it long)
     gaps = np.diff([f[0] for f in rx.frames()])
     # nine frames in ten 40 +/- 5 ms apart (a busy machine delays a few)
