@@ -484,6 +484,13 @@ def test_a_rate_set_by_hand_dances_a_slowed_waltz_slower_from_its_first_seconds(
     assert bare._clock.steps == pytest.approx(1.25 * 400, abs=2) and not np.allclose(fast, plain)
     bare.fixed_tempo = None
     assert bare.tempo_rate == 1.0
+    bare.reset(4)  # nothing set: a stream without a clock
+    assert bare._clock is None
+    snap = bare.snapshot()  # the rate set after it is kept when it is taken back
+    bare.fixed_tempo = 0.8
+    bare.run(f[:50])
+    bare.restore(snap)
+    assert bare.fixed_tempo == 0.8 and bare.tempo_rate == 0.8
 
 
 def test_the_status_line_says_where_the_rate_was_set_by_hand(waltz) -> None:
