@@ -38,20 +38,21 @@ waltz of the data, each from the first 10 s on:
    on what share of their frames and at what rate. The training songs are among them (their
    music made the clock's tables; the motion excerpts, 40 s to 1.5 minutes, are a part of each
    song): a wrong rate at a song's own tempo is a lock a listener would see.
-8. **The rate set by hand** (``--tempo-rate``, ``Dancer.fixed_tempo``; measurement 6's audio,
-   seed 0): each held-out waltz's audio played 0.8 and 1.25 times as fast, danced with the tempo
-   clock as it reads and with the rate set to the speed played, from the first frame: the
-   generated bar and mean joint speed from 10 s in against the song's at its own tempo, and the
-   share of those frames on which the steady genre reading names the waltz. The network hears
-   the music through the internal steps, so at the rate set a fast waltz sounds to the music
-   genre estimator as the training waltzes do.
+8. **The rate set by hand** (``--tempo-rate``, ``Dancer.fixed_tempo``; seed 0): each held-out
+   song's audio (the waltzes' and the others') played 0.8 and 1.25 times as fast through the
+   live extractor, as in 6, danced with the tempo clock as it reads and with the rate set to the
+   speed played, from the first frame: the generated bar (waltzes) and mean joint speed from
+   10 s in against the song's at its own tempo, and the share of those frames on which the
+   steady genre reading names the song's genre. The network hears the music through the
+   internal steps, so at the rate set a fast waltz sounds to the music genre estimator as the
+   training waltzes do.
 5. **Can the music tell the bar?** (every waltz of the data, no model): the strongest repeat of
    a music feature (the loudness, ``log_rms``, and the onset strength) between 20 and 40 per
    minute, over the song from 10 s in and over 20-s windows every 10 s, against the real
    dance's bar: on how many songs, and in what share of the windows, it is within 3%. A dance
    that follows the music's tempo needs a clock that does.
 
-About two minutes on two cores with three seeds (four more with ``--every-song``). Bad input
+About three minutes on two cores with three seeds (four more with ``--every-song``). Bad input
 gets one ``livedance: error:`` line and exit code 2.
 """
 
@@ -372,7 +373,9 @@ def study(model_path: str, data: str, seeds: int, log=print, every: bool = False
             at = f" at {np.median(moved):.3f}" if len(moved) else ""
             cells.append(f"{speed:g}: {len(moved) / len(rates):.0%}{at}, bar {bar / bar1:.2f}")
         log(f"   {s.name}: " + "; ".join(cells))
-    out["hand_set"] = hand_set_table(dancer, held, audio, log)
+    others = [s for s in list(split.val) + list(test) if s.genre != "W"]
+    groups = {f"the {len(held)} waltzes": held, f"the {len(others)} others": others}
+    out["hand_set"] = hand_set_table(dancer, groups, audio, data, log)
     if every:
         log("\n7. every song's whole audio (seed 0, through the live extractor), every waltz's "
             "also played faster or slower: the songs on which the tempo clock steps off 1, the "
@@ -391,34 +394,49 @@ def study(model_path: str, data: str, seeds: int, log=print, every: bool = False
     return out
 
 
-def hand_set_table(dancer, held: list, audio: dict, log=print) -> dict:
-    """Measurement 8 over ``held`` (``audio``: measurement 6's features by (song, speed)):
-    per speed, with the clock and with the rate set, the medians over the songs of the bar and
-    the mean joint speed against the song's at its own tempo, and the mean share of the frames
-    heard as a waltz, all from 10 s in."""
+def hand_set_table(dancer, groups: dict, audio: dict, data: str, log=print) -> dict:
+    """Measurement 8 over ``groups`` (a name: held-out songs; ``audio``: measurement 6's features
+    by (song, speed), the others' made here): per group and speed, with the clock and with the
+    rate set, the medians over the songs of the bar (the waltz's band; waltzes only) and the
+    mean joint speed against the song's at its own tempo, and the mean share of the frames
+    heard as the song's own genre, all from 10 s in."""
     fps = dancer.fps
-    waltz = dancer.genres.index("W")
-    log("\n8. the rate set by hand (--tempo-rate, seed 0; measurement 6's audio): the generated "
-        "bar and mean joint speed from 10 s in against the song's at its own tempo, and the "
-        "frames heard as a waltz (medians over the songs; the frames: their mean)")  # fmt: skip
-    log("| played | the tempo clock: bar | speed | heard as a waltz | the rate set: bar | speed "
-        "| heard as a waltz |")  # fmt: skip
-    log("|---|---:|---:|---:|---:|---:|---:|")
+    log("\n8. the rate set by hand (--tempo-rate, seed 0; the audio through the live extractor as "
+        "in 6): the generated bar (waltzes) and mean joint speed from 10 s in against the song's "
+        "at its own tempo (medians over the songs), and the frames heard as the song's genre "
+        "(their mean)")  # fmt: skip
+    log("| songs | played | the tempo clock: bar | speed | heard in its genre | the rate set: bar "
+        "| speed | heard in its genre |")  # fmt: skip
+    log("|---|---|---:|---:|---:|---:|---:|---:|")
     out = {}
-    for speed in RATES:
-        cells = {"clock": [], "set": []}
-        for s in held:
-            j1, _ = hand_set(dancer, audio[s.name, 1.0], None)
-            v1 = metrics.joint_speed(j1, fps)[SKIP:]
-            for form, rate in (("clock", None), ("set", speed)):
-                joints, genre = hand_set(dancer, audio[s.name, speed], rate)
-                v = metrics.joint_speed(joints, fps)[SKIP:]
-                bar = peak_per_minute(v, fps) / peak_per_minute(v1, fps)
-                cells[form].append((bar, v.mean() / v1.mean(), np.mean(genre[SKIP:] == waltz)))
-        out[speed] = {k: (float(np.median([c[0] for c in v])), float(np.median([c[1] for c in v])),
-                          float(np.mean([c[2] for c in v]))) for k, v in cells.items()}  # fmt: skip
-        row = " | ".join(f"{b:.3f} | {v:.3f} | {w:.0%}" for b, v, w in out[speed].values())
-        log(f"| {speed:g} times as fast | {row} |")
+    for group, songs in groups.items():
+        for s in songs:
+            for speed in (1.0, *RATES):
+                if (s.name, speed) not in audio:
+                    path = Path(data) / s.name / "audio.mp3"
+                    audio[s.name, speed] = heard_at(path, speed, dancer.feature_config)
+        for speed in RATES:
+            cells = {"clock": [], "set": []}
+            for s in songs:
+                own = dancer.genres.index(s.genre)
+                j1, _ = hand_set(dancer, audio[s.name, 1.0], None)
+                v1 = metrics.joint_speed(j1, fps)[SKIP:]
+                for form, rate in (("clock", None), ("set", speed)):
+                    joints, genre = hand_set(dancer, audio[s.name, speed], rate)
+                    v = metrics.joint_speed(joints, fps)[SKIP:]
+                    bar = peak_per_minute(v, fps) / peak_per_minute(v1, fps)
+                    cells[form].append((bar, v.mean() / v1.mean(), np.mean(genre[SKIP:] == own)))
+            waltzes = all(s.genre == "W" for s in songs)
+            out[group, speed] = {
+                k: (float(np.median([c[0] for c in v])) if waltzes else float("nan"),
+                    float(np.median([c[1] for c in v])), float(np.mean([c[2] for c in v])))
+                for k, v in cells.items()
+            }  # fmt: skip
+            row = " | ".join(
+                f"{'-' if np.isnan(b) else f'{b:.3f}'} | {v:.3f} | {w:.0%}"
+                for b, v, w in out[group, speed].values()
+            )
+            log(f"| {group} | {speed:g} times as fast | {row} |")
     return out
 
 
