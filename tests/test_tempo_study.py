@@ -158,3 +158,31 @@ def test_every_song_reads_each_song_whole_and_only_waltzes_at_other_tempi(tmp_pa
     assert lines[1:] == [
         f"   {r:g} times as fast: 0 of 0 songs off 1 somewhere" for r in study.RATES
     ]
+
+
+def test_the_hand_set_table_dances_each_song_with_the_clock_and_at_the_rate_set(dwm_dir) -> None:
+    """Measurement 8 on one held-out rumba's first 60 s (features given for every speed, as
+    measurement 6 leaves them): at the rate set the dance is slower or faster than at its own
+    tempo as the rate says, and the dancer is left with no rate set."""
+    if not SAMPLING_MODEL.is_file():
+        pytest.skip("shipped model not present")
+    from livedance.eval.harness import load_split
+    from livedance.model.dancer import load_dancer
+
+    study = _script("tempo_study")
+    dancer = load_dancer(SAMPLING_MODEL)
+    split, _ = load_split(str(dwm_dir), "test")
+    song = next(s for s in split.val if s.name == "DANCE_R_8")
+    audio = {(song.name, r): study.heard_at(dwm_dir / song.name / "audio.mp3", r,
+                                            dancer.feature_config, seconds=60.0)
+             for r in (1.0, *study.RATES)}  # fmt: skip
+    lines: list[str] = []
+    out = study.hand_set_table(dancer, {"one rumba": [song]}, audio, str(dwm_dir), lines.append)
+    assert dancer.fixed_tempo is None
+    assert len(lines) == 3 + len(study.RATES) and lines[-1].startswith("| one rumba | 1.25 times")
+    for rate in study.RATES:
+        clock, set_ = out["one rumba", rate]["clock"], out["one rumba", rate]["set"]
+        assert np.isnan(clock[0]) and np.isnan(set_[0])  # no waltz bar for a rumba
+        # slower at 0.8 and faster at 1.25, by at least half the rate's step (one draw a speed)
+        assert np.log(set_[1]) / np.log(rate) > 0.5, (rate, set_)
+        assert 0.0 <= clock[2] <= 1.0 and 0.0 <= set_[2] <= 1.0
