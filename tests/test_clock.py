@@ -356,6 +356,9 @@ def test_told_not_to_follow_the_dancer_keeps_the_training_tempo(waltz) -> None:
             args = build_parser(command).parse_args([command, *song_arg, *flags])
             apply_config(args, None)  # the defaults a live config file would leave
             assert show_options(args)["tempo_follow"] is follow
+        args = build_parser(command).parse_args([command, *song_arg, "--tempo-rate", "0.8"])
+        apply_config(args, None)
+        assert show_options(args)["tempo_rate"] == 0.8  # into SessionOptions.tempo_rate
     replay = build_parser("replay").parse_args(["replay", "song.mp3", "--no-tempo-follow"])
     assert replay.tempo_follow is False
 
