@@ -121,8 +121,9 @@ class Dancer:
     @property
     def tempo_rate(self) -> float:
         """How many times a frame the tempo clock steps the model now (``ModelConfig.tempo_follow``,
-        ``livedance.model.clock``): the music's tempo over the training songs' as it reads it,
-        1.0 at their tempo, where it does not follow the genre heard, or without a clock."""
+        ``livedance.model.clock``): the rate set by hand (``fixed_tempo``), else the music's
+        tempo over the training songs' as it reads it, 1.0 at their tempo, where it does not
+        follow the genre heard, or without a clock."""
         return self._clock.rate if self._clock is not None else 1.0
 
     @property
