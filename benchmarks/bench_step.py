@@ -47,7 +47,7 @@ from livedance.data.cache import cached_features  # noqa: E402
 from livedance.errors import LivedanceError  # noqa: E402
 from livedance.features import FeatureConfig  # noqa: E402
 from livedance.model.checkpoint import Normalisation, save_checkpoint  # noqa: E402
-from livedance.model.clock import MAX_FIXED, MIN_FIXED  # noqa: E402
+from livedance.model.clock import fixed_rate  # noqa: E402
 from livedance.model.dancer import load_dancer  # noqa: E402
 from livedance.model.network import ARCHS, DanceModel, ModelConfig  # noqa: E402
 from livedance.model.poses import pose_channel_names  # noqa: E402
@@ -140,9 +140,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"livedance: error: --rate {args.rate} needs --song and a positive number",
               file=sys.stderr)  # fmt: skip
         return 2
-    if args.tempo_rate is not None and not MIN_FIXED <= args.tempo_rate <= MAX_FIXED:
-        print(f"livedance: error: --tempo-rate {args.tempo_rate} must be from {MIN_FIXED:g} to "
-              f"{MAX_FIXED:g}", file=sys.stderr)  # fmt: skip
+    try:
+        fixed_rate(args.tempo_rate)  # the rates Dancer.fixed_tempo takes
+    except ValueError as err:
+        print(f"livedance: error: --tempo-rate: {err}", file=sys.stderr)
         return 2
     load = os.getloadavg()[0]
     music = f"the features of {args.song}" if args.song else "seeded noise as features"

@@ -415,12 +415,14 @@ def hand_set_table(dancer, groups: dict, audio: dict, data: str, log=print) -> d
                 if (s.name, speed) not in audio:
                     path = Path(data) / s.name / "audio.mp3"
                     audio[s.name, speed] = heard_at(path, speed, dancer.feature_config)
+        at_own = {}  # each song's joint speed at its own tempo, danced once
+        for s in songs:
+            j1, _ = hand_set(dancer, audio[s.name, 1.0], None)
+            at_own[s.name] = metrics.joint_speed(j1, fps)[SKIP:]
         for speed in RATES:
             cells = {"clock": [], "set": []}
             for s in songs:
-                own = dancer.genres.index(s.genre)
-                j1, _ = hand_set(dancer, audio[s.name, 1.0], None)
-                v1 = metrics.joint_speed(j1, fps)[SKIP:]
+                own, v1 = dancer.genres.index(s.genre), at_own[s.name]
                 for form, rate in (("clock", None), ("set", speed)):
                     joints, genre = hand_set(dancer, audio[s.name, speed], rate)
                     v = metrics.joint_speed(joints, fps)[SKIP:]

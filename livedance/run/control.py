@@ -26,7 +26,7 @@ import threading
 from dataclasses import dataclass
 
 from livedance.errors import DeviceError
-from livedance.model.clock import MAX_FIXED, MIN_FIXED
+from livedance.model.clock import fixed_rate
 
 TEMPERATURE = "/livedance/control/temperature"
 RESET = "/livedance/control/reset"
@@ -82,11 +82,13 @@ class Controls:
                 self._temperature = t
         elif address == TEMPO:
             r = _number(args)
-            if not (r == 0.0 or MIN_FIXED <= r <= MAX_FIXED):
+            try:  # 0: the clock's reading again; else the rates Dancer.fixed_tempo takes
+                rate = None if r == 0.0 else fixed_rate(r)
+            except ValueError:
                 self.counts.bad += 1
                 return
             with self._lock:
-                self._tempo = (True, r or None)
+                self._tempo = (True, rate)
         elif address == RESET:
             if not args:
                 seed = None

@@ -29,12 +29,16 @@ def song_profiles(x: np.ndarray) -> list[np.ndarray]:
     return [lag_profile(w) for w in song_windows(x)]
 
 
-def template(songs: Sequence[np.ndarray], profiles: list[np.ndarray] | None = None) -> np.ndarray:
-    """(BINS,) float64: the mean ``lag_profile`` of the windows of ``songs`` (onset strengths;
-    or of ``profiles``, already taken), of unit length (zeros where there are none)."""
-    if profiles is None:
-        profiles = [p for x in songs for p in song_profiles(x)]
-    if not profiles:
+def template(songs: Sequence[np.ndarray]) -> np.ndarray:
+    """(BINS,) float64: the mean ``lag_profile`` of the windows of ``songs`` (onset strengths),
+    of unit length (zeros where there are none)."""
+    return mean_profile([p for x in songs for p in song_profiles(x)])
+
+
+def mean_profile(profiles: Sequence[np.ndarray]) -> np.ndarray:
+    """(BINS,) float64: the mean of ``lag_profile``s already taken, of unit length (zeros where
+    there are none): ``template``'s curve."""
+    if not len(profiles):
         return np.zeros(BINS)
     t = np.mean(profiles, axis=0)
     return t / np.linalg.norm(t)
@@ -62,12 +66,12 @@ def tempo_tables(
     for gi, g in enumerate(order):
         mine = [i for i, code in enumerate(genres) if code == g]
         profiles = {i: song_profiles(onset[i]) for i in mine}  # each song's, taken once
-        tables[gi] = template([], [p for i in mine for p in profiles[i]])
+        tables[gi] = mean_profile([p for i in mine for p in profiles[i]])
         if len(mine) < 2:
             continue
         right = []
         for i in mine:
-            others = template([], [p for j in mine if j != i for p in profiles[j]])
+            others = mean_profile([p for j in mine if j != i for p in profiles[j]])
             for rate in RATES:
                 x = stretch_features(features[i], rate, names, *flat)[:, col]
                 for w in song_windows(np.asarray(x, np.float64)):
@@ -86,6 +90,7 @@ __all__ = [
     "RATES",
     "SKIP",
     "TOLERANCE",
+    "mean_profile",
     "song_profiles",
     "song_windows",
     "template",
