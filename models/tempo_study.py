@@ -46,6 +46,11 @@ waltz of the data, each from the first 10 s on:
    steady genre reading names the song's genre. The network hears the music through the
    internal steps, so at the rate set a fast waltz sounds to the music genre estimator as the
    training waltzes do.
+9. **The model's own pace** (the training waltzes, whose music and dances made the model): the
+   generated bar from 10 s in over the real dance's, the median over the songs of the seeds'
+   median, with the model stepped at the clock's rate alone (``ModelConfig.tempo_gain`` 1) and
+   with the checkpoint's gain; one over the first is the gain that makes the model's bar its
+   training dancers' (``configs/lstm-sa-sampling.toml``'s ``tempo_gain``).
 5. **Can the music tell the bar?** (every waltz of the data, no model): the strongest repeat of
    a music feature (the loudness, ``log_rms``, and the onset strength) between 20 and 40 per
    minute, over the song from 10 s in and over 20-s windows every 10 s, against the real
@@ -376,6 +381,7 @@ def study(model_path: str, data: str, seeds: int, log=print, every: bool = False
     others = [s for s in list(split.val) + list(test) if s.genre != "W"]
     groups = {f"the {len(held)} waltzes": held, f"the {len(others)} others": others}
     out["hand_set"] = hand_set_table(dancer, groups, audio, data, log)
+    out["own_pace"] = own_pace_table(dancer, [s for s in train if s.genre == "W"], seeds, log)
     if every:
         log("\n7. every song's whole audio (seed 0, through the live extractor), every waltz's "
             "also played faster or slower: the songs on which the tempo clock steps off 1, the "
@@ -392,6 +398,39 @@ def study(model_path: str, data: str, seeds: int, log=print, every: bool = False
         log(f"   {name}: the whole song on {songs} of {len(waltzes)}; "
             f"{share:.0%} of the 20-s windows")  # fmt: skip
     return out
+
+
+def own_pace(dancer, seqs: list, seeds: int, gain: float) -> float:
+    """Measurement 9: the median over ``seqs`` (waltzes) of the generated bar from 10 s in
+    (the median over seeds 0 .. ``seeds`` - 1) over the real dance's, with the model's
+    ``tempo_gain`` at ``gain`` (the checkpoint's is put back)."""
+    cfg = dancer.config
+    kept, cfg.tempo_gain = cfg.tempo_gain, gain
+    try:
+        ratios = []
+        for s in seqs:
+            real = peak_per_minute(metrics.joint_speed(s.poses, s.fps)[SKIP:], s.fps)
+            bars = [
+                peak_per_minute(metrics.joint_speed(clocked(dancer, s.features, q)[0], s.fps)[SKIP:], s.fps)
+                for q in range(seeds)
+            ]  # fmt: skip
+            ratios.append(float(np.median(bars)) / real)
+    finally:
+        cfg.tempo_gain = kept
+    return float(np.median(ratios))
+
+
+def own_pace_table(dancer, waltzes: list, seeds: int, log=print) -> dict:
+    """Measurement 9 on the training ``waltzes``: the model's bar over its dancers', at the
+    clock's rate alone and with the checkpoint's gain, and the gain that would make it theirs."""
+    alone = own_pace(dancer, waltzes, seeds, 1.0)
+    gain = float(dancer.config.tempo_gain)
+    with_gain = own_pace(dancer, waltzes, seeds, gain) if gain != 1.0 else alone
+    log(f"\n9. the model's own pace: the generated bar over the real one on the {len(waltzes)} "
+        f"training waltzes (medians, seeds 0-{seeds - 1}): {alone:.3f} at the clock's rate "
+        f"alone, {with_gain:.3f} with the checkpoint's tempo_gain {gain:.3f}; the gain that "
+        f"makes it theirs: {1.0 / alone:.3f}")  # fmt: skip
+    return {"alone": alone, "gain": gain, "with_gain": with_gain, "suggested": 1.0 / alone}
 
 
 def hand_set_table(dancer, groups: dict, audio: dict, data: str, log=print) -> dict:

@@ -216,13 +216,46 @@ def test_a_clock_that_does_not_follow_reads_nothing_and_steps_at_one_or_the_rate
     assert np.all(c.advance(x[:HOP], net, unread)[1] == 1.25) and net.n > HOP
 
 
+def test_the_gain_steps_the_model_faster_only_while_a_followed_genre_is_heard() -> None:
+    """``TempoClock(gain=)`` (``ModelConfig.tempo_gain``): checked every ``HOP`` frames from a
+    stream's start, the model is stepped ``gain`` times the music's rate (``tempo``: read, or set
+    by hand) while the steady reading names a followed genre clearly, and at that rate otherwise;
+    before ``FIRST`` frames nothing is read, and a clock that does not follow has no gain."""
+    ref = template([pulses(51.0, 3000, seed=s) for s in range(3)])
+    tables = np.stack([ref, ref, ref])
+    genres = np.array([0.0, 0.0, 1.0])  # the waltz followed
+    x = np.zeros((WINDOW + HOP * (AGREE + 1), F), np.float32)
+    x[:, ONSET] = pulses(51.0 / 1.25, len(x))
+    waltz, doubt, rumba = np.array([0.1, 0.2, 0.7]), np.array([0.3, 0.3, 0.4]), np.array([0, 0.9, 0.1])
+    c, net = TempoClock(tables, genres, NAMES, np.zeros(F), np.ones(F), gain=1.1), Counter()
+    _, rates = c.advance(x[:HOP], net, lambda: np.zeros(3))  # nothing heard yet
+    assert np.all(rates == 1.0) and net.n == HOP
+    _, rates = c.advance(x[HOP : 2 * HOP], net, lambda: waltz)
+    assert np.all(rates == pytest.approx(1.1)) and c.tempo == 1.0 and c.readings == []
+    assert net.n == pytest.approx(HOP + 1.1 * HOP, abs=2)
+    _, rates = c.advance(x[2 * HOP : 3 * HOP], net, lambda: doubt)
+    assert np.all(rates == 1.0)  # in doubt: the music's rate, 1
+    c.advance(x[3 * HOP :], net, lambda: waltz)
+    assert c.tempo == pytest.approx(1.25, rel=0.03)  # read from FIRST frames on
+    assert c.rate == pytest.approx(1.1 * c.tempo)
+    c.fixed = 0.8
+    assert (c.tempo, c.rate) == (0.8, pytest.approx(0.88))  # the rate set is the music's
+    c.advance(x[:HOP], net, lambda: rumba)
+    assert c.rate == 0.8  # a genre not followed: no gain
+    c = TempoClock(tables, genres, NAMES, np.zeros(F), np.ones(F), follow=False, gain=1.1)
+    c.fixed = 0.8
+    assert c.rate == 0.8 and np.all(c.advance(x[:HOP], Counter(), lambda: waltz)[1] == 0.8)
+
+
 # the shipped model: the clock in the Dancer, live and offline alike
 
 
 @pytest.fixture(scope="module")
 def waltz(dwm_dir):
     """The shipped model's checkpoint, its form without the clock, and a held-out waltz whose
-    music the clock reads at the training tempo (DANCE_W_12, a test song)."""
+    music the clock reads at the training tempo (DANCE_W_7, a test song; DANCE_W_12's features
+    played 0.8 times as fast fall into doubt, their steady reading's waltz share 0.48-0.50, for
+    20 s once the gain steps the model faster: models/README.md "The model's own pace")."""
     import dataclasses
 
     from livedance.eval.harness import load_split
@@ -237,7 +270,7 @@ def waltz(dwm_dir):
         weights={k: v for k, v in ck.weights.items() if k not in ("tempo_template", "tempo_genres")},
     )  # fmt: skip
     split, test = load_split(str(dwm_dir), "test")
-    song = next(s for s in [*split.val, *test] if s.name == "DANCE_W_12")
+    song = next(s for s in [*split.val, *test] if s.name == "DANCE_W_7")
     return ck, off, song
 
 
@@ -253,7 +286,7 @@ def test_the_shipped_model_dances_a_waltz_played_slower_slower(waltz) -> None:
     as the same model's without the clock, which dances it at the training tempo."""
     from livedance.eval.metrics import joint_speed
     from livedance.model.dancer import Dancer
-    from livedance.model.pieces import peak_per_minute
+    from livedance.model.pieces import WALTZ_BAR, peak_per_minute
 
     ck, off, song = waltz
     assert ck.config.tempo_follow > 0
@@ -264,21 +297,37 @@ def test_the_shipped_model_dances_a_waltz_played_slower_slower(waltz) -> None:
     rate = on.tempo_rate
     assert rate == pytest.approx(0.8, rel=0.04)
     late = slice(WINDOW + HOP * (AGREE - 1), None)
-    bar_on = peak_per_minute(joint_speed(joints[late], 25.0), 25.0, 15, 40)
-    bar_off = peak_per_minute(joint_speed(Dancer(off).generate(f)[0][late], 25.0), 25.0, 15, 40)
+    bar_on = peak_per_minute(joint_speed(joints[late], 25.0), 25.0, *WALTZ_BAR)
+    bar_off = peak_per_minute(joint_speed(Dancer(off).generate(f)[0][late], 25.0), 25.0, *WALTZ_BAR)
     assert bar_on / bar_off == pytest.approx(0.8, abs=0.06), (bar_on, bar_off)
 
 
-def test_where_the_clock_reads_the_training_tempo_the_dance_is_the_model_own(waltz) -> None:
+def test_at_the_training_tempo_a_waltz_is_stepped_at_the_gain_and_at_a_gain_of_one_as_its_own(
+    waltz,
+) -> None:
+    """Where the clock reads the training tempo (DANCE_W_7) the music's rate is 1, and the
+    model is stepped at its ``tempo_gain`` (the shipped model's bar is slower than its dancers':
+    tempo_study.py's measurement 9) once the steady reading names the waltz; at a gain of 1 the
+    dance is the model's own, bit for bit."""
+    import dataclasses
+
     from livedance.model.dancer import Dancer
 
     ck, off, song = waltz
+    gain, n = ck.config.tempo_gain, len(song.features)
+    assert 1.0 < gain < 1.1
     on = Dancer(ck)
     a = on.generate(song.features, seed=3)
-    assert on.tempo_rate == 1.0 and on._clock.steps == len(song.features)
-    b = Dancer(off).generate(song.features, seed=3)
-    np.testing.assert_array_equal(a[0], b[0])
-    np.testing.assert_array_equal(a[1], b[1])
+    assert on.tempo_rate == 1.0 and on.step_rate == gain
+    assert n + 0.8 * (gain - 1.0) * n < on._clock.steps <= gain * n + 1  # the gain from 10 s in
+    unit = dataclasses.replace(ck, config=dataclasses.replace(ck.config, tempo_gain=1.0))
+    own = Dancer(unit)
+    b = own.generate(song.features, seed=3)
+    assert own.step_rate == 1.0 and own._clock.steps == n
+    assert not np.array_equal(a[0], b[0])
+    c = Dancer(off).generate(song.features, seed=3)
+    np.testing.assert_array_equal(b[0], c[0])
+    np.testing.assert_array_equal(b[1], c[1])
 
 
 def test_live_steps_and_an_offline_run_dance_the_same_while_the_clock_follows(waltz) -> None:
@@ -309,7 +358,7 @@ def test_live_steps_and_an_offline_run_dance_the_same_while_the_clock_follows(wa
 def test_a_waltz_played_slower_at_its_pitch_through_the_live_extractor_is_danced_slower(
     waltz, dwm_dir
 ):
-    """End to end, as a microphone hears a DJ slow a song down: DANCE_W_12's first 80 s played
+    """End to end, as a microphone hears a DJ slow a song down: DANCE_W_7's first 80 s played
     0.8 times as fast at its pitch (libavfilter's atempo) and through the streaming extractor at
     the live hop; the clock reads about 0.8 by the end. At its own tempo it stays at 1."""
     import importlib.util
@@ -458,7 +507,8 @@ def test_a_rate_set_by_hand_dances_a_slowed_waltz_slower_from_its_first_seconds(
     set_ = Dancer(ck)
     set_.fixed_tempo = 0.8
     slow = set_.generate(f, seed=0)[0]
-    assert set_.tempo_rate == 0.8 and set_._clock.steps == pytest.approx(0.8 * len(f), abs=2)
+    n, gain = len(f), ck.config.tempo_gain  # 0.8 a frame, times the gain while a waltz is heard
+    assert set_.tempo_rate == 0.8 and 0.8 * n < set_._clock.steps <= 0.8 * gain * n + 1
     late = slice(250, None)
 
     def bar(j: np.ndarray) -> float:

@@ -93,7 +93,7 @@ def test_every_draw_setting_is_danced_alike_by_both_steps(tmp_path) -> None:
            "piece_genre_hold": 20.0, "piece_genre_hold_tau": 60.0,
            "piece_genre_hold_share": 0.6, "piece_genre_ramp": 3.0,
            "piece_genre_start": 1.5, "piece_next_release": 0.5, "piece_phase": 150.0,
-           "piece_phase_member": 750.0, "tempo_follow": 2.0}  # fmt: skip
+           "piece_phase_member": 750.0, "tempo_follow": 2.0, "tempo_gain": 1.1}  # fmt: skip
     base = load_checkpoint(SAMPLING_MODEL, reader="numpy")
     spec = importlib.util.spec_from_file_location("draw_settings", SCRIPT)
     script = importlib.util.module_from_spec(spec)

@@ -841,6 +841,7 @@ def test_piece_training_stores_the_prior_tables_and_the_priors_leave_training_al
     for k in a:  # the priors act in the live step only: training gives the same weights
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
     other = {k: getattr(mc, k) * 0.5 or 0.5 for k in DRAW_SETTINGS}  # every draw setting
+    other["tempo_gain"] = 1.1  # a gain's range is about 1 (config.MIN_GAIN..MAX_GAIN)
     torch.manual_seed(0)  # ... another value, the priors still on: the same tensors, tables too
     again = train_model(seqs[:3], seqs[3:], dataclasses.replace(mc, **other),
                         tiny_train(epochs=3, **off), DWM23, progress=False).model.state_dict()  # fmt: skip

@@ -22,6 +22,11 @@ strength, and steps the model that many times as often:
   or 1 where it is within ``DEAD`` of 1 (the training tempo: the dance is then the model's own,
   bit for bit). Where the genre heard is not followed or is in doubt, the rate goes back to 1;
   otherwise it is held.
+- **The model's own pace** (``gain``, ``ModelConfig.tempo_gain``): the model goes through a
+  waltz's bar a little slower than its training dancers did (0.967x on the training waltzes), so
+  while the steady reading names a genre the clock follows (checked every ``HOP`` frames from a
+  stream's start, before the first reading too), the model is stepped ``gain`` times the rate
+  read or set. ``tempo`` is that rate, the music's; ``rate`` the one stepped at.
 - **A rate set by hand** (``fixed``: ``--tempo-rate``, ``/livedance/control/tempo``): the
   model is stepped at that rate from the next frame, whatever the readings say (they go on, so
   that clearing it goes back at once to what they agree on); any genre, and any model. With
@@ -157,8 +162,11 @@ class TempoClock:
         *,
         follow: bool = True,
         fixed: float | None = None,
+        gain: float = 1.0,
     ) -> None:
         self.follow = bool(follow)  # the readings set the rate (else 1, or the rate set by hand)
+        self.gain = float(gain) if self.follow else 1.0  # the model's own pace, where followed
+        self.hearing = False  # the steady reading names a followed genre (the gain applies)
         self.templates = np.asarray(templates, np.float64)  # (G, BINS)
         self.genres = np.asarray(genres, np.float64) > 0  # (G,): followed
         names = list(names)
@@ -173,7 +181,8 @@ class TempoClock:
         self.readings: list[float | None] = []  # the last AGREE readings (None: not counted)
         self.heard = 1.0  # the rate the readings agree on (1 where they do not, or not followed)
         self._fixed: float | None = None
-        self.rate = 1.0  # the rate the model is stepped at now: the one set by hand, else heard
+        self.tempo = 1.0  # the music's rate now: the one set by hand, else the one heard
+        self.rate = 1.0  # the rate the model is stepped at now: tempo, times gain while hearing
         self.fixed = fixed
         self.tau = -1.0  # the internal time of the frame last shown
         self.steps = 0  # internal steps taken
@@ -194,11 +203,13 @@ class TempoClock:
         self._set_rate()
 
     def _set_rate(self) -> None:
-        """The rate stepped at: the one set by hand, else the one heard where following."""
+        """The music's rate (the one set by hand, else the one heard where following) and the
+        rate stepped at (that, times ``gain`` while a followed genre is heard)."""
         if self._fixed is not None:
-            self.rate = self._fixed
+            self.tempo = self._fixed
         else:
-            self.rate = self.heard if self.follow else 1.0
+            self.tempo = self.heard if self.follow else 1.0
+        self.rate = self.tempo * self.gain if self.hearing else self.tempo
 
     def _read(self, genre_avg: np.ndarray) -> None:
         """A reading of the last ``WINDOW`` frames, with the genre the steady reading names;
@@ -207,11 +218,15 @@ class TempoClock:
         self._set_rate()
 
     def _hear(self, genre_avg: np.ndarray) -> None:
-        """``_read``'s reading and agreement: sets ``heard``."""
+        """``_read``'s reading and agreement: sets ``hearing`` and ``heard`` (the reading from
+        ``FIRST`` frames on)."""
         total = float(genre_avg.sum()) if len(genre_avg) else 0.0
         g = int(np.argmax(genre_avg)) if total > 0 else -1
-        if g < 0 or not self.genres[g] or genre_avg[g] < MIN_SHARE * total:
+        self.hearing = g >= 0 and bool(self.genres[g]) and genre_avg[g] >= MIN_SHARE * total
+        if not self.hearing:
             self.readings, self.heard = [], 1.0  # a genre not followed, or in doubt: own pace
+            return
+        if self.seen < FIRST:  # the genre heard only: too little music for a reading
             return
         if self.seen < WINDOW:  # the frames heard so far
             ring = self.ring[: self.seen]
@@ -276,8 +291,11 @@ class TempoClock:
         return np.concatenate(poses), rates
 
     def _reading_due(self) -> bool:
-        """Whether a reading comes before the next frame (never where not following)."""
-        return self.follow and self.seen >= FIRST and self.seen % HOP == 0
+        """Whether a reading comes before the next frame (never where not following; before
+        ``FIRST`` frames, of the genre heard only, where there is a gain)."""
+        return (
+            self.follow and self.seen % HOP == 0 and (self.seen >= FIRST or self.gain != 1.0)
+        )
 
     def _at_own_pace(self) -> bool:
         """Rate 1, on the whole frames, nothing pending: the next frames are one step each."""

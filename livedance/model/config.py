@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass, field, fields
 from livedance.model.sampling import CONTEXT_CHANNELS
 
 ARCHS: tuple[str, ...] = ("lstm-sa", "lstm", "am", "sa", "cnn")
+MIN_GAIN, MAX_GAIN = 0.8, 1.25  # the values ``ModelConfig.tempo_gain`` may take
 
 
 def _draw(default: float, *, prior: bool = False):
@@ -156,6 +157,11 @@ class ModelConfig:
     #   of the genre the steady reading names (the tempo_template and tempo_genres buffers, set
     #   by training), and where three readings agree the model is stepped that many times a
     #   frame. In the live step only (Dancer.step and Dancer.run alike), as piece_genre
+    tempo_gain: float = _draw(1.0)  # with tempo_follow, in MIN_GAIN..MAX_GAIN: while the steady
+    #   reading names a genre the clock follows (the waltz), the model is stepped this many times
+    #   the clock's rate, the music's tempo over the training songs': the model's own bar is
+    #   slower than its training dancers' (at 1, 0.967x on the training waltzes: tempo_study.py's
+    #   measurement 9, which prints the gain that makes it theirs). 1: off
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHS:
@@ -254,6 +260,10 @@ class ModelConfig:
             )
         if self.piece_phase_member and not self.piece_phase:
             raise ValueError("piece_phase_member needs the phase prior (piece_phase)")
+        if not MIN_GAIN <= self.tempo_gain <= MAX_GAIN:  # NaN too
+            raise ValueError(
+                f"tempo_gain must be from {MIN_GAIN:g} to {MAX_GAIN:g}, not {self.tempo_gain}"
+            )
         if self.tempo_follow and not (self.pieces and self.piece_pace_genre):
             raise ValueError(
                 "tempo_follow needs a piece head (pieces) and the steady genre reading "

@@ -120,10 +120,17 @@ class Dancer:
 
     @property
     def tempo_rate(self) -> float:
-        """How many times a frame the tempo clock steps the model now (``ModelConfig.tempo_follow``,
+        """The music's tempo as the tempo clock takes it now (``ModelConfig.tempo_follow``,
         ``livedance.model.clock``): the rate set by hand (``fixed_tempo``), else the music's
         tempo over the training songs' as it reads it, 1.0 at their tempo, where it does not
-        follow the genre heard, or without a clock."""
+        follow the genre heard, or without a clock. The model is stepped ``step_rate`` times a
+        frame."""
+        return self._clock.tempo if self._clock is not None else 1.0
+
+    @property
+    def step_rate(self) -> float:
+        """How many times a frame the model is stepped now: ``tempo_rate``, times the model's
+        ``tempo_gain`` while the steady reading names a genre the clock follows (the waltz)."""
         return self._clock.rate if self._clock is not None else 1.0
 
     @property
@@ -190,6 +197,7 @@ class Dancer:
             self._fstd,
             follow=follow,
             fixed=self._fixed_tempo,
+            gain=self.config.tempo_gain,
         )
 
     @property
