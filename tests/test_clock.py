@@ -226,7 +226,11 @@ def test_the_gain_steps_the_model_faster_only_while_a_followed_genre_is_heard() 
     genres = np.array([0.0, 0.0, 1.0])  # the waltz followed
     x = np.zeros((WINDOW + HOP * (AGREE + 1), F), np.float32)
     x[:, ONSET] = pulses(51.0 / 1.25, len(x))
-    waltz, doubt, rumba = np.array([0.1, 0.2, 0.7]), np.array([0.3, 0.3, 0.4]), np.array([0, 0.9, 0.1])
+    waltz, doubt, rumba = (
+        np.array([0.1, 0.2, 0.7]),
+        np.array([0.3, 0.3, 0.4]),
+        np.array([0, 0.9, 0.1]),
+    )
     c, net = TempoClock(tables, genres, NAMES, np.zeros(F), np.ones(F), gain=1.1), Counter()
     _, rates = c.advance(x[:HOP], net, lambda: np.zeros(3))  # nothing heard yet
     assert np.all(rates == 1.0) and net.n == HOP

@@ -186,3 +186,32 @@ def test_the_hand_set_table_dances_each_song_with_the_clock_and_at_the_rate_set(
         # slower at 0.8 and faster at 1.25, by at least half the rate's step (one draw a speed)
         assert np.log(set_[1]) / np.log(rate) > 0.5, (rate, set_)
         assert 0.0 <= clock[2] <= 1.0 and 0.0 <= set_[2] <= 1.0
+
+
+def test_the_model_own_pace_is_measured_at_the_gain_asked_and_the_checkpoint_is_left_as_it_was(
+    shipped,
+) -> None:
+    """Measurement 9 (``own_pace``): the median over the songs of the generated bar from 10 s in
+    over the real dance's, danced at the gain asked (the same as a copy of the checkpoint with
+    that gain), the checkpoint's own gain put back after."""
+    from livedance.eval import metrics
+    from livedance.model.dancer import Dancer
+
+    study, ck, train, test, src = shipped
+    waltzes = [s for s in train if s.genre == "W"][:3]
+
+    def by_hand(model) -> float:
+        d = Dancer(model)
+        return float(np.median([
+            study.peak_per_minute(metrics.joint_speed(study.clocked(d, s.features, 0)[0], FPS)
+                                  [study.SKIP :], FPS)
+            / study.peak_per_minute(metrics.joint_speed(s.poses, FPS)[study.SKIP :], FPS)
+            for s in waltzes
+        ]))  # fmt: skip
+
+    dancer = Dancer(ck)
+    unit = dataclasses.replace(ck, config=dataclasses.replace(ck.config, tempo_gain=1.0))
+    assert ck.config.tempo_gain > 1.0
+    assert study.own_pace(dancer, waltzes, 1, 1.0) == by_hand(unit)
+    assert dancer.config.tempo_gain == ck.config.tempo_gain  # put back
+    assert study.own_pace(dancer, waltzes, 1, ck.config.tempo_gain) == by_hand(ck)

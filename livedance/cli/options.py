@@ -251,7 +251,7 @@ def add_tempo_follow(p: argparse.ArgumentParser) -> None:
                    default=None, metavar="R",
                    help=f"the music is R times as fast as the training songs' ({MIN_FIXED:g}-"
                    f"{MAX_FIXED:g}; e.g. 0.8 for a waltz a DJ plays at 0.8): the dance steps R "
-                   "times as often, hearing the tempo it learnt, from the first frame and "
+                   "times as often as at the training tempo, from the first frame and "
                    "whatever the tempo clock reads; for music the clock does not follow "
                    "(another genre, a fast waltz it hears as a rumba) or follows wrongly. Any "
                    "model (default: the clock's reading)")  # fmt: skip

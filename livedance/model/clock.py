@@ -23,7 +23,7 @@ strength, and steps the model that many times as often:
   bit for bit). Where the genre heard is not followed or is in doubt, the rate goes back to 1;
   otherwise it is held.
 - **The model's own pace** (``gain``, ``ModelConfig.tempo_gain``): the model goes through a
-  waltz's bar a little slower than its training dancers did (0.967x on the training waltzes), so
+  waltz's bar a little slower than its training dancers did (0.968x on the training waltzes), so
   while the steady reading names a genre the clock follows (checked every ``HOP`` frames from a
   stream's start, before the first reading too), the model is stepped ``gain`` times the rate
   read or set. ``tempo`` is that rate, the music's; ``rate`` the one stepped at.
@@ -293,9 +293,7 @@ class TempoClock:
     def _reading_due(self) -> bool:
         """Whether a reading comes before the next frame (never where not following; before
         ``FIRST`` frames, of the genre heard only, where there is a gain)."""
-        return (
-            self.follow and self.seen % HOP == 0 and (self.seen >= FIRST or self.gain != 1.0)
-        )
+        return self.follow and self.seen % HOP == 0 and (self.seen >= FIRST or self.gain != 1.0)
 
     def _at_own_pace(self) -> bool:
         """Rate 1, on the whole frames, nothing pending: the next frames are one step each."""
