@@ -64,6 +64,8 @@ def test_a_draw_setting_changes_and_nothing_else(tmp_path) -> None:
         ("piece_genre=lots", "'lots' is not a number"),
         ("piece_pace_tau=0.5", "piece_pace_tau=0.5: "),  # ModelConfig's own check
         ("piece_genre_hold_share=2", "piece_genre_hold_share=2: "),
+        ("tempo_gain=2", "tempo_gain must be from 0.8 to 1.25"),
+        ("tempo_gain=nan", "tempo_gain must be from 0.8 to 1.25"),
     ],
 )
 def test_bad_settings_get_one_error_line_and_no_file(tmp_path, item, message) -> None:

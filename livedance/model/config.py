@@ -160,7 +160,7 @@ class ModelConfig:
     tempo_gain: float = _draw(1.0)  # with tempo_follow, in MIN_GAIN..MAX_GAIN: while the steady
     #   reading names a genre the clock follows (the waltz), the model is stepped this many times
     #   the clock's rate, the music's tempo over the training songs': the model's own bar is
-    #   slower than its training dancers' (at 1, 0.967x on the training waltzes: tempo_study.py's
+    #   slower than its training dancers' (at 1, 0.968x on the training waltzes: tempo_study.py's
     #   measurement 9, which prints the gain that makes it theirs). 1: off
 
     def __post_init__(self) -> None:
