@@ -166,10 +166,11 @@ class Dancer:
     @property
     def fixed_tempo(self) -> float | None:
         """A rate set by hand (``clock.MIN_FIXED``..``clock.MAX_FIXED``, 0.5-2): the model is
-        stepped that many times a frame whatever the tempo clock reads (a waltz a DJ plays at 0.8,
-        a fast waltz the clock does not follow, another genre, any model), or None: the clock's
-        reading where it follows (``tempo_follow``), else 1. Settable between any two frames;
-        kept across ``reset``."""
+        stepped that many times a frame (times ``tempo_gain`` while a waltz is heard:
+        ``step_rate``) whatever the tempo clock reads (a waltz a DJ plays at 0.8, a fast waltz the
+        clock does not follow, another genre, any model), or None: the clock's reading where it
+        follows (``tempo_follow``), else 1. Settable between any two frames; kept across
+        ``reset``."""
         return self._fixed_tempo
 
     @fixed_tempo.setter
@@ -184,11 +185,17 @@ class Dancer:
         if self._clock is not None:
             self._clock.fixed = self._fixed_tempo
 
+    @property
+    def _follows(self) -> bool:
+        """Whether this stream's clock reads the music: the model has a tempo clock
+        (``ModelConfig.tempo_follow``) and ``tempo_follow`` is on."""
+        return bool(self.config.tempo_follow) and self._follow
+
     def _new_clock(self) -> TempoClock:
         """A tempo clock for this stream: following the music where the model has its tables
         and ``tempo_follow`` is on, else stepping at the rate set by hand (or 1)."""
         w = self.checkpoint.weights
-        follow = bool(self.config.tempo_follow) and self._follow
+        follow = self._follows
         return TempoClock(
             w["tempo_template"] if follow else np.zeros((1, BINS)),
             w["tempo_genres"] if follow else np.zeros(1),
@@ -245,8 +252,7 @@ class Dancer:
             if cfg.context
             else None
         )
-        follow = cfg.tempo_follow and self._follow
-        self._clock = self._new_clock() if follow or self._fixed_tempo is not None else None
+        self._clock = self._new_clock() if self._follows or self._fixed_tempo is not None else None
         self.root_state = RootState()
 
     def snapshot(self) -> tuple:
