@@ -71,6 +71,8 @@ def test_empty_file_gives_defaults(tmp_path: Path) -> None:
         ("[train]\ngenre_fit_from = 4.5\n", "genre_fit_from must be of type int"),
         ("[train]\ngenre_fresh_starts = -1.0\n", "genre_fresh_starts must be 0 \\(off\\) or more"),
         ("[train]\ngenre_fresh_starts = 0.5\n", "genre_fresh_starts must be at least 1 s apart"),
+        ("[train]\ngenre_stretch_all = true\n", "genre_stretch_all needs train.genre_stretch"),
+        ('[train]\ngenre_stretch_all = "yes"\n', "genre_stretch_all must be of type bool"),
     ],
 )
 def test_bad_configs_name_the_problem(tmp_path: Path, text: str, message: str) -> None:

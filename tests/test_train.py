@@ -120,14 +120,17 @@ def test_bone_loss_sees_stretched_bones_and_ignores_undetected_joints() -> None:
         np.ones(36, np.float32),
     )
     loss = BoneLoss(COCO18, norm)
-    pose = torch.rand(1, 3, 36)
+    pose = torch.rand(1, 3, 36, generator=torch.Generator().manual_seed(0))
     mask = torch.ones(1, 3, 36, dtype=torch.bool)
     assert loss(pose, pose, mask).item() == pytest.approx(0.0, abs=1e-9)
     # Rigidly moving the whole body keeps every bone length.
     assert loss(pose + 0.3, pose, mask).item() == pytest.approx(0.0, abs=1e-9)
-    wrist = COCO18.joint_names.index("r_wrist")
+    wrist, elbow = (COCO18.joint_names.index(n) for n in ("r_wrist", "r_elbow"))
     stretched = pose.clone()
-    stretched[..., 2 * wrist] += 0.5
+    forearm = pose[..., 2 * wrist : 2 * wrist + 2] - pose[..., 2 * elbow : 2 * elbow + 2]
+    # the wrist 0.5 further from the elbow, along the forearm: that bone 0.5 longer, whatever
+    # the random pose (a move along x alone left it within 0.01 of its length on 1 pose in 10)
+    stretched[..., 2 * wrist : 2 * wrist + 2] += 0.5 * forearm / forearm.norm(dim=-1, keepdim=True)
     assert loss(stretched, pose, mask).item() > 0.01
     mask[..., 2 * wrist : 2 * wrist + 2] = False  # wrist undetected: its bone does not count
     assert loss(stretched, pose, mask).item() == pytest.approx(0.0, abs=1e-9)
@@ -740,6 +743,11 @@ def test_the_genre_estimator_also_hears_the_rarer_genres_at_other_tempi() -> Non
         c.shape[1] == mc.context_dim for c, _ in more
     )
     assert stretched_contexts(data, (), norm, mc) == []
+    every = stretched_contexts(data, (0.8, 1.25), norm, mc, every_genre=True)
+    assert [g for _, g in every] == ["W", "W", "C", "C", "W", "W", "W", "W"]  # every song's
+    assert [len(c) for c, _ in every][2:4] == [75, 48]  # the cha-cha's copies as before
+    for (c, _), (c2, _) in zip(more, every[2:4]):
+        np.testing.assert_array_equal(c, c2)
     plain = train_model(seqs[:2], seqs[2:], mc, tiny_train(epochs=1), DWM23, progress=False)
     cfg = tiny_train(epochs=1, genre_stretch=(0.8, 1.25))
     res = train_model(seqs[:2], seqs[2:], mc, cfg, DWM23, progress=False)
@@ -749,6 +757,11 @@ def test_the_genre_estimator_also_hears_the_rarer_genres_at_other_tempi() -> Non
     with pytest.raises(ConfigError, match="genre_stretch needs model.genre_input"):
         train_model(seqs[:2], seqs[2:], ModelConfig(n_features=28, pose_dim=73, **TINY), cfg,
                     DWM23, progress=False)  # fmt: skip
+    stretch_all = tiny_train(epochs=1, genre_stretch=(0.8, 1.25), genre_stretch_all=True)
+    res2 = train_model(seqs[:2], seqs[2:], mc, stretch_all, DWM23, progress=False)
+    assert not torch.equal(res2.model.genre_w, res.model.genre_w)  # the waltz heard stretched too
+    with pytest.raises(ConfigError, match="genre_stretch_all needs train.genre_stretch"):
+        tiny_train(genre_stretch_all=True)
 
 
 def test_level_offsets_are_what_the_extractor_hears_at_another_level() -> None:
@@ -926,6 +939,9 @@ def test_the_estimator_is_also_fit_on_fresh_starts_and_their_copies(song) -> Non
     assert [len(c) for c, _ in out] == [250, 250, 312, 250]  # 10 s; played slower, longer
     assert all(c.shape[1] == mc.context_dim for c, _ in out)
     assert fresh_contexts(seqs, 0.0, (0.8,), norm, mc) == []
+    every = fresh_contexts(seqs, 5.0, (0.8,), norm, mc, every_genre=True)  # the waltzes' copies too
+    assert [g for _, g in every] == ["W", "W", "C", "C", "W", "W"]
+    np.testing.assert_array_equal(every[2][0], out[1][0])
     train, val = seqs[:2], seqs[2:]
     plain = train_model(train, val, mc, tiny_train(epochs=1, genre_fit_from=5), DWM23,
                         progress=False)  # fmt: skip

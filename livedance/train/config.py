@@ -87,6 +87,11 @@ class TrainConfig:
     # but the commonest, played this many times as fast (``train.augment``: tempo-stretched
     # features; the network trains on the songs as they are); []: on the training songs alone
     genre_stretch: list[float] = field(default_factory=list)
+    # with genre_stretch: the songs of the commonest genre (the waltz) are stretched too, and
+    # their fresh starts' copies (genre_fresh_starts), so that the estimator also hears a waltz
+    # played faster or slower as a waltz; off: the commonest genre's songs are heard at many
+    # tempi already (stop 25's form; models/README.md "A waltz at any tempo (stop 41)")
+    genre_stretch_all: bool = False
     # with model.genre_input: the music genre estimator's balanced fit leans back towards how
     # common each genre is among the training songs by this much (its bias plus this times the
     # log of each genre's share of the songs: 0 balanced, 1 the data's base rate)
@@ -169,6 +174,8 @@ class TrainConfig:
                 f"train.genre_stretch must be a list of positive numbers, not {self.genre_stretch!r}"
             )
         self.genre_stretch = stretch
+        if self.genre_stretch_all and not stretch:
+            raise ConfigError("train.genre_stretch_all needs train.genre_stretch (the tempi)")
         if not (math.isfinite(self.genre_prior) and 0.0 <= self.genre_prior <= 1.0):
             raise ConfigError(f"train.genre_prior must be in 0..1, not {self.genre_prior}")
         if not 1 <= self.genre_fit_from <= 10 * CONTEXT_WARMUP:

@@ -677,14 +677,20 @@ def contexts_and_copies(
 
 
 def stretched_contexts(
-    data: list[Prepared], rates: Sequence[float], norm: Normalisation, config: ModelConfig
+    data: list[Prepared],
+    rates: Sequence[float],
+    norm: Normalisation,
+    config: ModelConfig,
+    *,
+    every_genre: bool = False,
 ) -> list[tuple[np.ndarray, str]]:
     """The music context (T, C) and genre of every tempo-stretched copy (``rates``) of the songs
-    of ``data`` whose genre is not the commonest (the most frames; ``train.augment``), for the
-    music genre estimator's fit (``TrainConfig.genre_stretch``)."""
+    of ``data`` whose genre is not the commonest (the most frames; ``train.augment``), or of
+    every song with ``every_genre``, for the music genre estimator's fit
+    (``TrainConfig.genre_stretch``, ``genre_stretch_all``)."""
     if not rates:
         return []
-    commonest = _commonest_genre(data)
+    commonest = None if every_genre else _commonest_genre(data)
     F = config.n_features
     return [
         c
@@ -703,15 +709,18 @@ def fresh_contexts(
     norm: Normalisation,
     config: ModelConfig,
     commonest: str | None = None,
+    *,
+    every_genre: bool = False,
 ) -> list[tuple[np.ndarray, str]]:
     """The music context (T, C) and genre of streams started fresh every ``every_s`` seconds
     into each song of Sequences ``seqs`` (``augment.fresh_starts``: a live session's first
     seconds, its extractor started there too), and, for the songs of every genre but the
-    commonest (of ``seqs``' frames unless given), of their copies played ``rates`` times as
-    fast, for the music genre estimator's fit (``TrainConfig.genre_fresh_starts``)."""
+    commonest (of ``seqs``' frames unless given; with ``every_genre``, of every song), of their
+    copies played ``rates`` times as fast, for the music genre estimator's fit
+    (``TrainConfig.genre_fresh_starts``)."""
     if not every_s:
         return []
-    commonest = commonest or _commonest_genre(seqs)
+    commonest = None if every_genre else commonest or _commonest_genre(seqs)
     out = []
     for s in seqs:
         copies = rates if s.genre != commonest else ()
@@ -792,8 +801,8 @@ def train_model(
             print(f"style critic: {fitted:.3f} of the training songs' windows named right")
     val_len = min(cfg.final_schedule()[0] * 4, max((len(d.poses) for d in va), default=0))
     unset = TrainConfig()  # the estimator's settings left at their defaults need no estimator
-    estimator = ("genre_stretch", "genre_prior", "genre_level_free", "genre_fit_from",
-                 "genre_fresh_starts")  # fmt: skip
+    estimator = ("genre_stretch", "genre_stretch_all", "genre_prior", "genre_level_free",
+                 "genre_fit_from", "genre_fresh_starts")  # fmt: skip
     for key in estimator:
         if getattr(cfg, key) != getattr(unset, key) and not model_config.genre_input:
             raise ConfigError(f"train.{key} needs model.genre_input (a music genre estimator)")
@@ -805,8 +814,11 @@ def train_model(
     if model_config.genre_input:  # the fixed music genre estimator, from the train songs only
         F, C = model_config.n_features, model_config.context_dim
         contexts = [d.features[:, F : F + C].numpy() for d in tr]
-        more = stretched_contexts(tr, cfg.genre_stretch, norm, model_config)
-        more += fresh_contexts(train, cfg.genre_fresh_starts, cfg.genre_stretch, norm, model_config)
+        every = cfg.genre_stretch_all
+        more = stretched_contexts(tr, cfg.genre_stretch, norm, model_config, every_genre=every)
+        more += fresh_contexts(
+            train, cfg.genre_fresh_starts, cfg.genre_stretch, norm, model_config, every_genre=every
+        )
         est = fit_genre_estimator(
             contexts + [c for c, _ in more],
             genre_of + [names.index(g) for _, g in more],
