@@ -8,19 +8,6 @@ from pathlib import Path
 
 import pytest
 
-# --- every test's random draws (lead) --------------------------------------------------------
-@pytest.fixture(autouse=True)
-def _seeded_torch():
-    """torch's global generator seeded before every test, so that a test's unseeded draws
-    (``torch.randn``) are the same whatever ran before it in its pytest-xdist worker: a test that
-    passed for some draws and not others failed at random (one pose in ten failed the bone-loss
-    test, stop 41). Only where torch is imported already: a test may check that it is not."""
-    torch = sys.modules.get("torch")
-    if torch is not None:
-        torch.manual_seed(0)
-    yield
-
-
 # --- data and audio (lead) -------------------------------------------------------------------
 from helpers import DATA_DIR, REPO, music, write_wav  # noqa: F401  (re-exported for fixtures)
 
@@ -103,3 +90,16 @@ def pytest_runtest_setup(item):
                 os.setpriority(os.PRIO_PROCESS, 0, want)
         except OSError:
             pass
+
+
+# --- every test's random draws (lead) --------------------------------------------------------
+@pytest.fixture(autouse=True)
+def _seeded_torch():
+    """torch's global generator seeded before every test, so that a test's unseeded draws
+    (``torch.randn``) are the same whatever ran before it in its pytest-xdist worker: a test that
+    passed for some draws and not others failed at random (one pose in ten failed the bone-loss
+    test, stop 41). Only where torch is imported already: a test may check that it is not."""
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.manual_seed(0)
+    yield
