@@ -37,13 +37,12 @@ from tempo_study import heard_at  # noqa: E402
 from livedance.cli.main import Parser  # noqa: E402
 from livedance.errors import LivedanceError  # noqa: E402
 from livedance.eval.harness import load_split  # noqa: E402
+from livedance.eval.sampled import FRESH_EVERY_S  # noqa: E402
 from livedance.features import FeatureConfig  # noqa: E402
 from livedance.model.poses import pose_channel_names  # noqa: E402
 from livedance.model.sampling import (  # noqa: E402
     CONTEXT_WARMUP,
     context_indices,
-    fit_genre_estimator,
-    genre_prior_bias,
     genre_probabilities,
     music_context,
 )
@@ -54,7 +53,6 @@ from livedance.train.config import load_config  # noqa: E402
 DATA = ROOT.parent / "shared" / "data" / "dwm"
 CONFIG = ROOT / "configs" / "lstm-sa-sampling.toml"
 SPEEDS = (1.0, 0.8, 1.25)
-FRESH_EVERY_S = 20.0  # the eval's streams started fresh within each held-out song
 ALL = "all"  # a form that is ``livedance train``'s pool with ``genre_stretch_all``
 FORMS = [  # (name, the waltzes' songs' tempi, or ALL)
     ("the waltzes as they are (stop 40)", ()),
@@ -93,45 +91,27 @@ class Pools:
         return ((raw - self.norm.feature_mean) / self.norm.feature_std).astype(np.float32)
 
     def pool(self, every_genre: bool) -> list[tuple[np.ndarray, str]]:
-        """``livedance train``'s pool: each song's context, then the copies and fresh starts."""
-        cfg, F, C = self.cfg, self.mc.n_features, self.mc.context_dim
-        out = [(d.features[:, F : F + C].numpy(), d.genre) for d in self.tr]
-        out += loop.stretched_contexts(
-            self.tr, cfg.genre_stretch, self.norm, self.mc, every_genre=every_genre
+        """``livedance train``'s pool (``loop.estimator_pool``), every genre's copies or not."""
+        return loop.estimator_pool(
+            self.tr, self.train, self.cfg, self.norm, self.mc, every_genre=every_genre
         )
-        out += loop.fresh_contexts(
-            self.train, cfg.genre_fresh_starts, cfg.genre_stretch, self.norm, self.mc,
-            every_genre=every_genre,
-        )  # fmt: skip
-        return out
 
     def fit(self, rates) -> tuple:
-        """The estimator (w, b, mean, std) of a form (``FORMS``' tempi, or ``ALL``)."""
+        """The estimator (w, b, mean, std) of a form (``FORMS``' tempi, or ``ALL``), fit as
+        ``livedance train`` fits it (``loop.fit_estimator``)."""
         if rates == ALL:
             pool = self.pool(every_genre=True)
         else:
+            F = self.mc.n_features
             pool = self.base + [
                 c
                 for d in self.tr
                 if d.genre == WALTZ
                 for c in loop.contexts_and_copies(
-                    d.features[:, : self.mc.n_features].numpy(),
-                    WALTZ,
-                    rates,
-                    self.norm,
-                    self.mc,
-                    plain=False,
-                )  # fmt: skip
+                    d.features[:, :F].numpy(), WALTZ, rates, self.norm, self.mc, plain=False
+                )
             ]
-        cfg = self.cfg
-        return fit_genre_estimator(
-            [c for c, _ in pool],
-            [self.names.index(g) for _, g in pool],
-            len(self.names),
-            prior=genre_prior_bias(self.genre_of, len(self.names), cfg.genre_prior),
-            skip=cfg.genre_fit_from,
-            exclude=loop.level_context_columns(self.mc) if cfg.genre_level_free else (),
-        )
+        return loop.fit_estimator(pool, self.genre_of, self.names, self.cfg, self.mc)
 
 
 def heard(pools: Pools, log=print) -> dict:

@@ -730,6 +730,49 @@ def fresh_contexts(
     return out
 
 
+def estimator_pool(
+    tr: list[Prepared],
+    train: list,
+    cfg: TrainConfig,
+    norm: Normalisation,
+    config: ModelConfig,
+    *,
+    every_genre: bool | None = None,
+) -> list[tuple[np.ndarray, str]]:
+    """The music contexts (T, C) and genres the music genre estimator is fit on: each prepared
+    training song's of ``tr`` (in order), then the tempo-stretched copies (``genre_stretch``) and
+    the streams started fresh in the Sequences ``train`` (``genre_fresh_starts``), every genre's
+    copies with ``every_genre`` (unless given: ``genre_stretch_all``)."""
+    every = cfg.genre_stretch_all if every_genre is None else every_genre
+    F, C = config.n_features, config.context_dim
+    out = [(d.features[:, F : F + C].numpy(), d.genre) for d in tr]
+    out += stretched_contexts(tr, cfg.genre_stretch, norm, config, every_genre=every)
+    out += fresh_contexts(
+        train, cfg.genre_fresh_starts, cfg.genre_stretch, norm, config, every_genre=every
+    )
+    return out
+
+
+def fit_estimator(
+    pool: list[tuple[np.ndarray, str]],
+    genre_of: list[int],
+    names: list[str],
+    cfg: TrainConfig,
+    config: ModelConfig,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The music genre estimator (w, b, mean, std) fit on ``pool`` (``estimator_pool``'s, or
+    more) with ``cfg``'s settings: the lean of the training songs' genres ``genre_of`` (indices
+    into the sorted ``names``), the frames it is fit from and the level it does not read."""
+    return fit_genre_estimator(
+        [c for c, _ in pool],
+        [names.index(g) for _, g in pool],
+        len(names),
+        prior=genre_prior_bias(genre_of, len(names), cfg.genre_prior),  # 0: adds -0.0, exactly
+        skip=cfg.genre_fit_from,
+        exclude=level_context_columns(config) if cfg.genre_level_free else (),
+    )
+
+
 def _check_piece_training(cfg: TrainConfig, model_config: ModelConfig) -> None:
     """A piece head learns by cross-entropy alone: the pose terms have no gradient through the
     pieces it dances, so they must be off; its chunks must be longer than a piece."""
@@ -812,21 +855,9 @@ def train_model(
         model_config = dataclasses.replace(model_config, piece_songs=len(tr))
     model = DanceModel(model_config)
     if model_config.genre_input:  # the fixed music genre estimator, from the train songs only
-        F, C = model_config.n_features, model_config.context_dim
-        contexts = [d.features[:, F : F + C].numpy() for d in tr]
-        every = cfg.genre_stretch_all
-        more = stretched_contexts(tr, cfg.genre_stretch, norm, model_config, every_genre=every)
-        more += fresh_contexts(
-            train, cfg.genre_fresh_starts, cfg.genre_stretch, norm, model_config, every_genre=every
-        )
-        est = fit_genre_estimator(
-            contexts + [c for c, _ in more],
-            genre_of + [names.index(g) for _, g in more],
-            len(names),
-            prior=genre_prior_bias(genre_of, len(names), cfg.genre_prior),  # 0: adds -0.0, exactly
-            skip=cfg.genre_fit_from,
-            exclude=level_context_columns(model_config) if cfg.genre_level_free else (),
-        )
+        pool = estimator_pool(tr, train, cfg, norm, model_config)
+        contexts = [c for c, _ in pool[: len(tr)]]  # each training song's own
+        est = fit_estimator(pool, genre_of, names, cfg, model_config)
         with torch.no_grad():
             for buf, value in zip(("genre_w", "genre_b", "genre_mean", "genre_std"), est):
                 getattr(model, buf).copy_(torch.from_numpy(value))
