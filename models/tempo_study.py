@@ -73,7 +73,7 @@ sys.path.insert(0, str(ROOT))
 
 from livedance.audio.decode import load_audio, mixdown  # noqa: E402
 from livedance.audio.stretch import tempo_changed  # noqa: E402
-from livedance.cli.main import Parser  # noqa: E402
+from livedance.cli.main import Parser, run_study  # noqa: E402
 from livedance.errors import LivedanceError  # noqa: E402
 from livedance.eval import metrics  # noqa: E402
 from livedance.eval.harness import load_split  # noqa: E402
@@ -490,14 +490,9 @@ def main(argv: list[str] | None = None) -> int:
         "--every-song", action="store_true", help="measurement 7 too (four minutes more)"
     )
     args = p.parse_args(argv)
-    try:
-        if args.seeds < 1:
-            raise LivedanceError(f"--seeds {args.seeds}: give at least 1")
-        study(args.checkpoint, args.data, args.seeds, every=args.every_song)
-    except (LivedanceError, OSError) as err:
-        print(f"livedance: error: {err}", file=sys.stderr)
-        return 2
-    return 0
+    if args.seeds < 1:
+        p.error(f"--seeds {args.seeds}: give at least 1")
+    return run_study(lambda: study(args.checkpoint, args.data, args.seeds, every=args.every_song))
 
 
 if __name__ == "__main__":

@@ -34,8 +34,7 @@ sys.path.insert(0, str(ROOT / "models"))
 
 from tempo_study import heard_at  # noqa: E402
 
-from livedance.cli.main import Parser  # noqa: E402
-from livedance.errors import LivedanceError  # noqa: E402
+from livedance.cli.main import Parser, run_study  # noqa: E402
 from livedance.eval.harness import load_split  # noqa: E402
 from livedance.eval.sampled import FRESH_EVERY_S  # noqa: E402
 from livedance.features import FeatureConfig  # noqa: E402
@@ -188,12 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     p = Parser(prog="models/waltz_tempi.py", description=__doc__.split("\n")[0])
     p.add_argument("--data", default=str(DATA))
     args = p.parse_args(argv)
-    try:
-        study(args.data)
-    except (LivedanceError, OSError) as err:
-        print(f"livedance: error: {err}", file=sys.stderr)
-        return 2
-    return 0
+    return run_study(lambda: study(args.data))
 
 
 if __name__ == "__main__":

@@ -134,6 +134,17 @@ def _stop_signals() -> None:
                 signal.signal(sig, _terminate)
 
 
+def run_study(work) -> int:
+    """Run a study script's ``work()`` (``models/*.py``): 0, or 2 after one ``livedance: error:``
+    line naming the bad file or value (a ``LivedanceError`` or an ``OSError``)."""
+    try:
+        work()
+    except (LivedanceError, OSError) as err:
+        print(f"livedance: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     _setup_logging()
     _stop_signals()

@@ -73,18 +73,20 @@ def _figures(row: dict, real: dict, labels: list, held: list, delays: list) -> d
 
 
 def seed_figures(
-    generate, clf, test: list, held: list, reference, names, real: dict
+    generate, clf, test: list, held: list, reference, names, real: dict, labels_out=None
 ) -> dict[str, float]:
     """The targets' figures of one seed's dances (``generate(features) -> joints``): against
-    the real dances' row ``real`` on the test songs, the genre on the ``held`` songs, the
-    switches of the test songs' chains."""
+    the real dances' row ``real`` on the test songs, the genre on the ``held`` songs (their
+    labels also appended to ``labels_out``), the switches of the test songs' chains."""
     row = ev.evaluate_dances([generate(s.features) for s in test], test, reference, names)
     labels = G.classify_dances(clf, [generate(s.features) for s in held])
+    if labels_out is not None:
+        labels_out.extend(labels)
     delays = G.chain_delays(clf, test, G.danced_chains(generate), reference.fps)
     return _figures(row, real, labels, held, delays)
 
 
-def _spread(figs: list[dict], key: str, fmt: str, unit: str = "") -> str:
+def spread(figs: list[dict], key: str, fmt: str, unit: str = "") -> str:
     """The mean, lowest and highest of ``key`` over the seeds' figures, and on how many seeds
     its target (``TARGETS``) is met; empty without figures."""
     if not figs:
@@ -108,7 +110,7 @@ def _targets(
         return "met" if flag else "not met"
 
     def sp(key: str, fmt: str, unit: str = "") -> str:
-        return _spread(figs, key, fmt, unit)
+        return spread(figs, key, fmt, unit)
 
     def on(key: str) -> str:
         return f"; met on {int(sum(f[key] for f in figs))}" if figs else ""
@@ -292,6 +294,25 @@ def music_switch_lines(dancer, groups: list[list]) -> list[str]:
     ]
 
 
+def memo_generate(dancer):
+    """``generate(features, seed=0) -> joints``: the dancer's dance at its temperature, made once
+    per song, seed and temperature: a song's own dance is also another's wrong-song dance, and
+    the table's dances are the seeds', the diversity's and the genre's."""
+    made: dict[tuple[float, int, bytes], np.ndarray] = {}
+
+    def generate(f: np.ndarray, k: int = 0) -> np.ndarray:
+        key = (
+            float(dancer.temperature),
+            k,
+            hashlib.sha1(np.ascontiguousarray(f).tobytes()).digest(),
+        )
+        if key not in made:
+            made[key] = dancer.generate(f, seed=k)[0]
+        return made[key]
+
+    return generate
+
+
 def sampling_section(
     data: str,
     model: str | Path,
@@ -323,20 +344,7 @@ def sampling_section(
     rows: dict[str, dict[str, float]] = {}
     dances_t1 = None
     controls = None
-    made: dict[tuple[float, int, bytes], np.ndarray] = {}
-
-    def generate(f: np.ndarray, k: int = 0) -> np.ndarray:
-        """The dance of raw features ``f`` with seed ``k`` at the dancer's temperature, made once
-        per song, seed and temperature: a song's own dance is also another's wrong-song dance,
-        and the table's dances are the seeds', the diversity's and the genre's."""
-        key = (
-            float(dancer.temperature),
-            k,
-            hashlib.sha1(np.ascontiguousarray(f).tobytes()).digest(),
-        )
-        if key not in made:
-            made[key] = dancer.generate(f, seed=k)[0]
-        return made[key]
+    generate = memo_generate(dancer)
 
     temps = temperatures if dancer.samples else (1.0,)
     for temp in temps:
