@@ -30,7 +30,7 @@ from livedance.data.dwm import GENRE_NAMES  # noqa: E402
 from livedance.errors import LivedanceError  # noqa: E402
 from livedance.eval import genre as G  # noqa: E402
 from livedance.eval import harness as ev  # noqa: E402
-from livedance.eval.sampled import memo_generate, seed_figures, spread  # noqa: E402
+from livedance.eval.sampled import TEMPERATURES, memo_generate, seed_figures, spread  # noqa: E402
 from livedance.model.dancer import load_dancer  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data" / "dwm"
@@ -46,9 +46,10 @@ COLUMNS = [  # (heading, figure, format, unit)
 ]
 
 
-def judge(dancer, split, test: list, held: list, reference, clf, seeds: int, log=print):
-    """One checkpoint's figures over seeds 0 .. seeds-1 (``seed_figures``), and its held-out
-    songs' labels, seed by seed."""
+def judge(dancer, test: list, held: list, reference, clf, seeds: int, log=print):
+    """One checkpoint's figures over seeds 0 .. seeds-1 (``seed_figures``) at the eval's first
+    temperature, as its targets table has them, and its held-out songs' labels, seed by seed."""
+    dancer.temperature = TEMPERATURES[0]
     names = dancer.feature_config.names
     real = ev.evaluate_dances([s.poses for s in test], test, reference, names)
     generate = memo_generate(dancer)
@@ -125,7 +126,7 @@ def study(args: list[str], data: str, seeds: int) -> None:
         results.append((name, []))
         for path in files:
             print(f"{path}: seeds 0-{seeds - 1}", flush=True)
-            figs, labels = judge(dancers[path], split, test, held, reference, clf, seeds,
+            figs, labels = judge(dancers[path], test, held, reference, clf, seeds,
                                  log=lambda m: print(m, flush=True))  # fmt: skip
             results[-1][1].append((Path(path).name, figs, labels))
     print()

@@ -61,7 +61,7 @@ def test_a_trainings_seed_figures_are_the_evals(dwm_dir) -> None:
     reference = ev.build_reference(split.train, sk, fps)
     clf = G.fit([q.poses for q in split.train], [q.genre for q in split.train], sk, fps)
     d = load_dancer(SAMPLING_MODEL)
-    figs, labels = script.judge(d, split, test, held, reference, clf, 2, log=lambda *_: None)
+    figs, labels = script.judge(d, test, held, reference, clf, 2, log=lambda *_: None)
     assert len(figs) == len(labels) == 2
     for k in (0, 1):  # the section's path: the harness's rows and the genre classifier's labels
         rows, _ = ev.evaluate_methods(test, reference, d.feature_config.names,
