@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--data", default=str(DATA))
     args = p.parse_args(argv)
     if args.seeds < 1:
-        p.error(f"--seeds: {args.seeds}: at least 1")
+        p.error(f"--seeds {args.seeds}: give at least 1")
     return run_study(lambda: study(args.recipes, args.data, args.seeds))
 
 
