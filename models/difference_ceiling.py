@@ -1,0 +1,262 @@
+"""How far the songs' difference can go on this data: issue 11's "different songs differ at least
+as much as the real dances do", the model card's "The songs' difference: what real motion gives
+(stop 43)".
+
+    .venv/bin/python models/difference_ceiling.py [CHECKPOINT] [--seeds N] [--draws N]
+
+The target is the eval's ``diversity`` ratio (``harness.song_diversity``): the mean distance
+between the held-out songs' dances' mean kinetic features (standardised by the train split's
+windows) over the same of their real dances. Three measurements, on the test split (and the
+validation split, of the same make-up, for the first):
+
+1. **Real motion standing in for the dance.** Each held-out song's dance is an excerpt of its
+   length from the real dance of a training song, chosen at random (``--draws`` draws, seeded):
+   of the song's own genre (a dancer that dances each genre exactly as its training dancers
+   did), of any genre, or of a waltz (the majority's fallback). The mean (lowest-highest) ratio
+   and on how many draws it is at least 1x.
+2. **Which pairs carry it.** The test songs' pairs by their genres (waltz to waltz, cha-cha to
+   the others, rumba to the waltzes): the mean distance of the checkpoint's dances over seeds
+   0 .. N-1 (default: the shipped model), and of the own-genre stand-ins, over the real dances'.
+3. **Where a song is heard as another genre.** For each test song that is not a waltz, its 4-s
+   kinetic windows split by what the checkpoint's music genre estimator hears over each
+   (``Dancer.music_genre``: its genre on most of the window's frames, or another): the distance
+   of the windows' mean from the real test waltzes, for the real dance and the checkpoint's, and
+   of the training dances of the song's genre whole (mean, lowest-highest).
+
+About a minute at 5 seeds.
+"""
+
+from __future__ import annotations
+
+import itertools
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from livedance.cli.main import Parser, run_study  # noqa: E402
+from livedance.errors import LivedanceError  # noqa: E402
+from livedance.eval import harness as ev  # noqa: E402
+from livedance.eval import metrics  # noqa: E402
+from livedance.model.dancer import load_dancer  # noqa: E402
+
+DATA = ROOT.parent / "shared" / "data" / "dwm"
+MODEL = ROOT / "models" / "lstm-sa-sampling-dwm23.pt"
+SEEDS = 5
+DRAWS = 200
+WINDOW_S, HOP_S = 4.0, 2.0  # metrics.kinetic_features' windows
+PAIRS = (("waltz to waltz", "WW"), ("cha-cha to the others", "C*"), ("rumba to the waltzes", "RW"))
+
+
+def song_means(kinetic: list[np.ndarray], reference) -> np.ndarray:
+    """(n, F): each dance's mean kinetic window (``kinetic[i]``: dance i's windows), standardised
+    by the train split's windows, as ``harness.song_diversity`` takes them."""
+    return np.concatenate(
+        metrics.normalise_like(reference.kinetic, *[k.mean(0, keepdims=True) for k in kinetic])[1:]
+    )
+
+
+def pair_distances(means: np.ndarray) -> dict[tuple[int, int], float]:
+    """{(i, j): distance} over every pair i < j of the rows of ``means``."""
+    return {
+        (i, j): float(np.linalg.norm(means[i] - means[j]))
+        for i, j in itertools.combinations(range(len(means)), 2)
+    }
+
+
+def in_class(code: str, a: str, b: str) -> bool:
+    """Whether a pair of genres ``a``, ``b`` is in a ``PAIRS`` class: ``WW`` a waltz pair, ``RW``
+    a rumba and a waltz, ``C*`` a cha-cha and any other song."""
+    x, y = code
+    return (a == x and (y == "*" or b == y)) or (b == x and (y == "*" or a == y))
+
+
+def class_ratio(got: dict, real: dict, genres: list[str], code: str) -> float:
+    """The mean distance of the pairs of class ``code`` in ``got`` over the same in ``real``
+    (``pair_distances``); nan where the songs have no such pair."""
+    keys = [k for k in real if in_class(code, genres[k[0]], genres[k[1]])]
+    if not keys:
+        return float("nan")
+    return float(np.mean([got[k] for k in keys]) / np.mean([real[k] for k in keys]))
+
+
+def excerpt(poses: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """A random excerpt of ``n`` frames of ``poses`` (all of it where it is shorter)."""
+    if len(poses) <= n:
+        return poses
+    start = int(rng.integers(0, len(poses) - n + 1))
+    return poses[start : start + n]
+
+
+def stand_ins(seqs: list, train: list, which: str, rng: np.random.Generator) -> list[np.ndarray]:
+    """One draw of real motion for each song of ``seqs``: an excerpt of its length from a random
+    training dance of its own genre (``which`` ``"own"``), of any genre (``"any"``) or a waltz
+    (``"waltz"``)."""
+    out = []
+    for s in seqs:
+        pool = {
+            "own": [t for t in train if t.genre == s.genre],
+            "any": train,
+            "waltz": [t for t in train if t.genre == "W"],
+        }[which]
+        if not pool:
+            raise LivedanceError(
+                f"{s.name}: no training dance of its genre ({s.genre}) to stand in"
+            )
+        out.append(excerpt(pool[int(rng.integers(len(pool)))].poses, len(s), rng))
+    return out
+
+
+def window_genres(probs: np.ndarray, n_windows: int, fps: float) -> np.ndarray:
+    """(n_windows,) the genre index the estimator's per-frame ``probs`` (T, G) name on most of
+    each kinetic window's frames (``metrics.kinetic_features``' windows)."""
+    named = probs.argmax(1)
+    size, hop = int(round(WINDOW_S * fps)), int(round(HOP_S * fps))
+    out = np.empty(n_windows, np.int64)
+    for w in range(n_windows):
+        counts = np.bincount(named[w * hop : w * hop + size], minlength=probs.shape[1])
+        out[w] = int(np.argmax(counts))
+    return out
+
+
+def spread(v) -> str:
+    v = np.asarray(v, np.float64)
+    return f"{v.mean():.2f}x ({v.min():.2f}-{v.max():.2f}x)"
+
+
+def measure_stand_ins(splits: dict, train: list, reference, fps: float, draws: int) -> list[str]:
+    lines = ["1. real motion standing in for each held-out song's dance "
+             f"({draws} draws): the songs' difference over the real dances'", "",
+             "| split | own genre | any genre | a waltz |", "|---|---|---|---|"]  # fmt: skip
+    for part, seqs in splits.items():
+        real = ev.song_diversity([metrics.kinetic_features(s.poses, fps) for s in seqs], reference)
+        cells = []
+        for which in ("own", "any", "waltz"):
+            rng = np.random.default_rng(0)
+            got = [
+                ev.song_diversity(
+                    [metrics.kinetic_features(p, fps) for p in stand_ins(seqs, train, which, rng)],
+                    reference,
+                ) / real
+                for _ in range(draws)
+            ]  # fmt: skip
+            cells.append(f"{spread(got)}; at least 1x on {sum(g >= 1 for g in got)}")
+        lines.append(f"| {part} ({len(seqs)} songs) | " + " | ".join(cells) + " |")
+    return lines
+
+
+def measure_pairs(test: list, train: list, reference, real_k: list, gen_k: dict, draws: int,
+                  title: str) -> list[str]:  # fmt: skip
+    """Measurement 2's table: each class of the test songs' pairs, the checkpoint's dances
+    (``gen_k``: seed -> each song's kinetic windows) and the own-genre stand-ins against the real
+    dances (``real_k``)."""
+    genres = [s.genre for s in test]
+    real = pair_distances(song_means(real_k, reference))
+    gen = [pair_distances(song_means(ks, reference)) for ks in gen_k.values()]
+    rng = np.random.default_rng(0)
+    fps = reference.fps
+    own = [
+        pair_distances(song_means(
+            [metrics.kinetic_features(p, fps) for p in stand_ins(test, train, "own", rng)],
+            reference,
+        ))
+        for _ in range(draws)
+    ]  # fmt: skip
+    lines = [
+        title,
+        "",
+        "| pairs | the checkpoint's dances | own-genre stand-ins |",
+        "|---|---|---|",
+    ]
+    every = float(np.mean(list(real.values())))
+    for name, code in (("all", None),) + PAIRS:
+        if code is None:
+            cells = [[float(np.mean(list(d.values())) / every) for d in x] for x in (gen, own)]
+        else:
+            cells = [[class_ratio(d, real, genres, code) for d in x] for x in (gen, own)]
+        lines.append(f"| {name} | {spread(cells[0])} | {spread(cells[1])} |")
+    return lines
+
+
+def measure_heard(dancer, test: list, train: list, reference, real_k: list, gen_k: dict,
+                  title: str) -> list[str]:  # fmt: skip
+    """Measurement 3's table: each test song that is not a waltz, its windows heard as its genre
+    and as another, the real and the generated dances' distance from the real test waltzes."""
+    codes = list(dancer.genres)
+    fps = reference.fps
+    wmeans = song_means([k for k, s in zip(real_k, test) if s.genre == "W"], reference)
+
+    def to_waltzes(windows: np.ndarray) -> float:
+        return float(np.mean(np.linalg.norm(wmeans - song_means([windows], reference)[0], axis=1)))
+
+    lines = [title, "", "| song | windows | the real dance | the checkpoint's dances | the "
+             "training dances of its genre, whole |", "|---|---|---|---|---|"]  # fmt: skip
+    for i, s in enumerate(test):
+        if s.genre == "W" or s.genre not in codes:
+            continue
+        named = window_genres(dancer.music_genre(s.features), len(real_k[i]), fps)
+        whole = [to_waltzes(metrics.kinetic_features(t.poses, fps)) for t in train
+                 if t.genre == s.genre]  # fmt: skip
+        right = named == codes.index(s.genre)
+        for label, pick in (("heard as its genre", right), ("heard as another", ~right)):
+            if not pick.any():
+                continue
+            ours = [to_waltzes(ks[i][pick[: len(ks[i])]]) for ks in gen_k.values()]
+            lines.append(
+                f"| {s.name} | {label}: {int(pick.sum())} of {len(pick)} | "
+                f"{to_waltzes(real_k[i][pick]):.2f} | {np.mean(ours):.2f} ({min(ours):.2f}-"
+                f"{max(ours):.2f}) | {np.mean(whole):.2f} ({min(whole):.2f}-{max(whole):.2f}) |"
+            )
+    return lines
+
+
+def study(model: str, data: str, seeds: int, draws: int) -> None:
+    started = time.perf_counter()
+    dancer = load_dancer(model)
+    if not dancer.samples:
+        raise LivedanceError(f"{model}: not a sampling model (its dance has no seeds)")
+    split, test = ev.load_split(data, "test")
+    test, train = list(test), list(split.train)
+    fps = train[0].fps
+    reference = ev.build_reference(train, train[0].skeleton, fps)
+    splits = {"test": test, "validation": list(split.val)}
+    print("\n".join(measure_stand_ins(splits, train, reference, fps, draws)))
+    real_k = [metrics.kinetic_features(s.poses, fps) for s in test]
+    gen_k = {
+        k: [metrics.kinetic_features(dancer.generate(s.features, seed=k)[0][: len(s)], fps)
+            for s in test]
+        for k in range(seeds)
+    }  # fmt: skip
+    print()
+    print("\n".join(measure_pairs(test, train, reference, real_k, gen_k, draws, (
+        f"2. the test songs' pairs: their mean distance over the real dances' ({model}, seeds "
+        f"0-{seeds - 1}; the own-genre stand-ins, {draws} draws)"))))  # fmt: skip
+    print()
+    print("\n".join(measure_heard(dancer, test, train, reference, real_k, gen_k, (
+        "3. the test songs that are not waltzes, by what the music genre estimator hears over "
+        "each 4-s window: distance from the real test waltzes (standardised kinetic features), "
+        f"the checkpoint's dances over seeds 0-{seeds - 1}"))))  # fmt: skip
+    print(f"\n{(time.perf_counter() - started) / 60:.1f} min")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = Parser(prog="models/difference_ceiling.py", description=__doc__.split("\n")[0])
+    p.add_argument("model", nargs="?", default=str(MODEL), help="a sampling checkpoint "
+                   "(default: the shipped model)")  # fmt: skip
+    p.add_argument("--seeds", type=int, default=SEEDS, help=f"seeds of the dance (default {SEEDS})")
+    p.add_argument("--draws", type=int, default=DRAWS,
+                   help=f"draws of the stand-ins (default {DRAWS})")  # fmt: skip
+    p.add_argument("--data", default=str(DATA))
+    args = p.parse_args(argv)
+    for flag in ("seeds", "draws"):
+        if getattr(args, flag) < 1:
+            p.error(f"--{flag} {getattr(args, flag)}: give at least 1")
+    return run_study(lambda: study(args.model, args.data, args.seeds, args.draws))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
