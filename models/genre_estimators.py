@@ -72,7 +72,7 @@ def normalised_songs() -> tuple:
     songs = {}
     for part in ("train", "val", "test"):
         for s in getattr(split, part):
-            f = ((s.features - norm.feature_mean) / norm.feature_std).astype(np.float32)
+            f = norm.features(s.features)
             songs[s.name] = (part, s.genre, f)
     return split, norm, songs
 

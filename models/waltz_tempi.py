@@ -87,7 +87,7 @@ class Pools:
 
     def normalised(self, raw: np.ndarray) -> np.ndarray:
         """Raw features (T, F) normalised as the training songs' (float32)."""
-        return ((raw - self.norm.feature_mean) / self.norm.feature_std).astype(np.float32)
+        return self.norm.features(raw)
 
     def pool(self, every_genre: bool) -> list[tuple[np.ndarray, str]]:
         """``livedance train``'s pool (``loop.estimator_pool``), every genre's copies or not."""

@@ -155,6 +155,10 @@ def test_a_few_steps_reduce_the_loss() -> None:
         np.concatenate([s.features[:, 0] for s in seqs[:2]]).mean(),
         atol=1e-6,
     )
+    f = res.norm.features(seqs[2].features)  # any song, as the training songs were
+    assert f.dtype == np.float32 and f.shape == seqs[2].features.shape
+    np.testing.assert_allclose(f.mean(0), (seqs[2].features.mean(0) - res.norm.feature_mean)
+                               / res.norm.feature_std, rtol=1e-4, atol=1e-4)  # fmt: skip
     # The rig holds generated bones to the training sequences' mean lengths.
     train_lengths = DWM23.bone_lengths(np.concatenate([s.poses for s in seqs[:2]])).mean(0)
     rigid = DWM23.bone_lengths(res.rig.apply(seqs[2].poses + 0.05))

@@ -63,6 +63,11 @@ class Normalisation:
     pose_mean: np.ndarray
     pose_std: np.ndarray
 
+    def features(self, raw: np.ndarray) -> np.ndarray:
+        """Raw features (..., F) standardised as the training songs' were, float32: what
+        training, the music genre estimator's fit and the studies read."""
+        return ((raw - self.feature_mean) / self.feature_std).astype(np.float32)
+
     def to_dict(self) -> dict[str, torch.Tensor]:
         import torch
 

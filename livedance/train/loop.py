@@ -388,9 +388,9 @@ def prepare(
     channels = context_indices(FeatureConfig().names) if context else None
     for s in seqs:
         p, m = encode_poses(s.poses, s.mask, s.root, skeleton)
-        f = (s.features - norm.feature_mean) / norm.feature_std
+        f = norm.features(s.features)
         if channels is not None:
-            ctx = music_context(f.astype(np.float32), channels, context, means, window, stds)
+            ctx = music_context(f, channels, context, means, window, stds)
             f = np.concatenate([f, ctx], 1)
         p = np.where(m, (p - norm.pose_mean) / norm.pose_std, 0.0)
         out.append(
@@ -725,7 +725,7 @@ def fresh_contexts(
     for s in seqs:
         copies = rates if s.genre != commonest else ()
         for raw in fresh_starts(s.audio_path, s.audio_start, s.duration, every_s, FeatureConfig()):
-            f = ((raw - norm.feature_mean) / norm.feature_std).astype(np.float32)
+            f = norm.features(raw)
             out += contexts_and_copies(f, s.genre, copies, norm, config)
     return out
 
