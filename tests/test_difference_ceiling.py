@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from helpers import REPO
 
-from livedance.model import DETERMINISTIC_MODEL
+from livedance.model import DETERMINISTIC_MODEL, SAMPLING_MODEL
 
 SCRIPT = REPO / "models" / "difference_ceiling.py"
 
@@ -86,6 +86,31 @@ def test_the_real_genres_stand_ins_differ_more_than_the_majoritys(dwm_dir) -> No
     own, _, waltz = (c.split(";")[0] for c in lines[-1].split(" | ")[1:4])
     assert float(own.split("x")[0]) > 2 * float(waltz.split("x")[0])  # genre is the difference
     assert lines[-1].startswith("| test (6 songs) |") and "at least 1x on" in lines[-1]
+
+
+@pytest.mark.skipif(not SAMPLING_MODEL.is_file(), reason="shipped model not present")
+def test_the_never_wrong_estimator_names_the_songs_genre_on_every_frame_and_changes_nothing_else(
+    dwm_dir,
+) -> None:
+    from livedance.eval import harness as ev
+    from livedance.model.dancer import load_dancer
+
+    script = _script()
+    dancer = load_dancer(SAMPLING_MODEL)
+    _, test = ev.load_split(str(dwm_dir), "test")
+    r6 = ev.clip_sequence(next(s for s in test if s.name == "DANCE_R_6"), 30.0)
+    heard = dancer.music_genre(r6.features).argmax(1)
+    rumba = dancer.genres.index("R")
+    assert (heard != rumba).mean() > 0.5  # its quiet opening: heard as a waltz as trained
+    oracle = script.oracle_dancer(dancer, "R")
+    assert (oracle.music_genre(r6.features).argmax(1) == rumba).all()
+    changed = [k for k, v in dancer.checkpoint.weights.items()
+               if not np.array_equal(v, oracle.checkpoint.weights[k])]  # fmt: skip
+    assert changed == ["genre_b"] and dancer.music_genre(r6.features).argmax(1).tolist() == (
+        heard.tolist()  # the model it was copied from is as it was
+    )
+    a, b = (d.generate(r6.features, seed=0)[0] for d in (dancer, oracle))
+    assert a.shape == b.shape and not np.array_equal(a, b)  # the dance hears the rumba
 
 
 @pytest.mark.skipif(not DETERMINISTIC_MODEL.is_file(), reason="paper model not present")
