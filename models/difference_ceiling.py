@@ -22,19 +22,20 @@ validation split, of the same make-up, for the first):
    (``Dancer.music_genre``: its genre on most of the window's frames, or another): the distance
    of the windows' mean from the real test waltzes, for the real dance and the checkpoint's, and
    of the training dances of the song's genre whole (mean, lowest-highest).
-4. **A music genre estimator that is never wrong.** Each held-out song danced by a copy of the
-   checkpoint whose estimator's bias is raised by ``ORACLE_BIAS`` for the song's own genre, so
-   that it names that genre on every frame (the network, the priors and the tempo clock read it
-   as they read the estimator), against the checkpoint as trained, over the same seeds: the
+4. **The genre set by hand** (``Dancer.fixed_genre``, ``--genre``): each held-out song danced
+   with its own genre set, so that the estimator names that genre on every frame (the network,
+   the priors and the tempo clock read it as they read the estimator: an estimator never wrong),
+   against the estimator's own reading, over the same seeds: the
    songs' difference and its rumba and cha-cha pairs, every held-out song's genre from motion
-   (the eval's classifier), FID_k over the real dances'.
+   (the eval's classifier), FID_k over the real dances', and the test chains' switches within
+   10 s (the eval's chains of two test songs as one stream, the second song's genre set at the
+   change, as a performer would send ``/livedance/control/genre``).
 
 About 2 minutes at 5 seeds.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import sys
 import time
@@ -57,7 +58,6 @@ MODEL = ROOT / "models" / "lstm-sa-sampling-dwm23.pt"
 SEEDS = 5
 DRAWS = 200
 WINDOW_S, HOP_S = 4.0, 2.0  # metrics.kinetic_features' windows
-ORACLE_BIAS = 30.0  # added to the estimator's logit of the song's genre: a probability of ~1
 PAIRS = (("waltz to waltz", "WW"), ("cha-cha to the others", "C*"), ("rumba to the waltzes", "RW"))
 
 
@@ -223,20 +223,10 @@ def measure_heard(dancer, test: list, train: list, reference, real_k: list, gen_
     return lines
 
 
-def oracle_dancer(dancer: Dancer, genre: str) -> Dancer:
-    """A copy of ``dancer``'s checkpoint whose music genre estimator names ``genre`` on every
-    frame (``ORACLE_BIAS`` added to its logit), every other tensor the same."""
-    ck = dancer.checkpoint
-    weights = dict(ck.weights)
-    bias = np.array(weights["genre_b"], np.float32)
-    bias[list(dancer.genres).index(genre)] += np.float32(ORACLE_BIAS)
-    weights["genre_b"] = bias
-    return Dancer(dataclasses.replace(ck, weights=weights, _model=None))
-
-
-def measure_oracle(dancer: Dancer, test: list, held: list, train: list, reference, seeds: int,
+def measure_fixed(dancer: Dancer, test: list, held: list, train: list, reference, seeds: int,
                    title: str) -> list[str]:  # fmt: skip
-    """Measurement 4's table: the checkpoint as trained and with an estimator never wrong."""
+    """Measurement 4's table: the dance with the estimator's reading and with each song's own
+    genre set by hand (``Dancer.fixed_genre``)."""
     fps, names = reference.fps, dancer.feature_config.names
     clf = G.fit([t.poses for t in train], [t.genre for t in train], reference.skeleton, fps)
     genres = [s.genre for s in test]
@@ -244,14 +234,31 @@ def measure_oracle(dancer: Dancer, test: list, held: list, train: list, referenc
     real_pairs = pair_distances(
         song_means([metrics.kinetic_features(s.poses, fps) for s in test], reference)
     )
-    oracles = {g: oracle_dancer(dancer, g) for g in {s.genre for s in held} if g in dancer.genres}
-    lines = [title, "", "| estimator | songs differ (at least 1x) | rumba to the waltzes | cha-cha "
-             "to the others | every song's genre (seeds) | FID_k |", "|---|---|---|---|---|---|"]  # fmt: skip
-    for label, pick in (("as trained", lambda s: dancer),
-                        ("never wrong", lambda s: oracles.get(s.genre, dancer))):  # fmt: skip
-        div, rumba, chacha, every, fid = [], [], [], 0, []
+
+    def dance(k: int, fixed: bool, *songs) -> np.ndarray:
+        """``songs`` danced as one stream from a fresh one with seed ``k``, each with its own
+        genre set from its first frame where ``fixed`` (a performer's ``--genre``, then
+        ``/livedance/control/genre`` at the change)."""
+        dancer.reset(k)
+        out = []
+        try:
+            for s in songs:
+                dancer.fixed_genre = s.genre if fixed and s.genre in dancer.genres else None
+                out.append(dancer.run(s.features)[0][: len(s)])
+        finally:
+            dancer.fixed_genre = None
+        return np.concatenate(out)
+
+    lines = [title, "", "| the genre | songs differ (at least 1x) | rumba to the waltzes | cha-cha "
+             "to the others | every song's genre (seeds) | FID_k | switches of "
+             f"{len(G.switch_pairs(test))} within 10 s |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for label, fixed in (
+        ("the estimator's reading", False),
+        ("each song's own, set by hand", True),
+    ):
+        div, rumba, chacha, every, fid, switches = [], [], [], 0, [], []
         for k in range(seeds):
-            dances = [pick(s).generate(s.features, seed=k)[0][: len(s)] for s in test]
+            dances = [dance(k, fixed, s) for s in test]
             row = ev.evaluate_dances(dances, test, reference, names)
             div.append(row["diversity"] / real_rows["diversity"])
             fid.append(row["FID_k"] / real_rows["FID_k"])
@@ -260,11 +267,14 @@ def measure_oracle(dancer: Dancer, test: list, held: list, train: list, referenc
             )
             rumba.append(class_ratio(pairs, real_pairs, genres, "RW"))
             chacha.append(class_ratio(pairs, real_pairs, genres, "C*"))
-            more = [pick(s).generate(s.features, seed=k)[0] for s in held[len(test) :]]
+            more = [dance(k, fixed, s) for s in held[len(test) :]]
             labels = G.classify_dances(clf, dances + more)
             every += all(a == s.genre for a, s in zip(labels, held) if s.genre != "T")
+            delays = G.chain_delays(clf, test, lambda a, b, k=k, f=fixed: dance(k, f, a, b), fps)
+            switches.append(sum(d <= 10 for d in delays))
         lines.append(f"| {label} | {spread(div)}; {sum(d >= 1 for d in div)} of {seeds} | "
-                     f"{spread(rumba)} | {spread(chacha)} | {every} of {seeds} | {spread(fid)} |")  # fmt: skip
+                     f"{spread(rumba)} | {spread(chacha)} | {every} of {seeds} | {spread(fid)} | "
+                     f"{np.mean(switches):.1f} ({min(switches)}-{max(switches)}) |")  # fmt: skip
     return lines
 
 
@@ -295,9 +305,9 @@ def study(model: str, data: str, seeds: int, draws: int) -> None:
         "each 4-s window: distance from the real test waltzes (standardised kinetic features), "
         f"the checkpoint's dances over seeds 0-{seeds - 1}"))))  # fmt: skip
     print()
-    print("\n".join(measure_oracle(dancer, test, test + list(split.val), train, reference, seeds, (
-        "4. the held-out songs danced with a music genre estimator that is never wrong (each "
-        f"song's own genre on every frame), seeds 0-{seeds - 1}; every song's genre of the "
+    print("\n".join(measure_fixed(dancer, test, test + list(split.val), train, reference, seeds, (
+        "4. the held-out songs danced with their own genre set by hand (Dancer.fixed_genre, "
+        f"--genre: an estimator never wrong), seeds 0-{seeds - 1}; every song's genre of the "
         f"{len(test) + len(split.val)} held-out songs, the tango not a target"))))  # fmt: skip
     print(f"\n{(time.perf_counter() - started) / 60:.1f} min")
 

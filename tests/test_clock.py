@@ -562,3 +562,8 @@ def test_the_status_line_says_where_the_rate_was_set_by_hand(waltz) -> None:
     assert out.status() == "tempo 0.80x set" and out.values()[0] == 0.8
     dancer.fixed_tempo = None
     assert out.status() == "tempo 1.00x"
+    dancer.fixed_genre = "W"  # a genre set by hand is named, and said to be
+    dancer.run(np.zeros((50, len(dancer.feature_config.names)), np.float32))
+    assert out.status().startswith("hears waltz 0.") and out.status().endswith(" set, tempo 1.00x")
+    dancer.fixed_genre = None
+    assert " set" not in out.status()

@@ -15,6 +15,7 @@ from pythonosc.osc_message_builder import OscMessageBuilder
 from livedance.errors import DeviceError
 from livedance.model.dancer import load_dancer
 from livedance.run.control import (
+    GENRE,
     RESET,
     TEMPERATURE,
     TEMPO,
@@ -38,8 +39,19 @@ class FakeDancer:
     def __init__(self) -> None:
         self.temperature = 1.0
         self.fixed_tempo: float | None | str = "unset"
+        self._genre: str | None = "unset"
         self.resets: list[int | None] = []
         self.steps = 0
+
+    @property
+    def fixed_genre(self):
+        return self._genre
+
+    @fixed_genre.setter
+    def fixed_genre(self, code) -> None:
+        if code not in (None, "C", "R", "W"):  # a model without a tango, as Dancer refuses it
+            raise ValueError(f"genre {code!r} is not one of the model's (C, R, W)")
+        self._genre = code
 
     def reset(self, seed=None) -> None:
         self.resets.append(seed)
@@ -103,6 +115,29 @@ def test_tempo_messages_set_the_rate_or_give_the_clock_back_or_are_counted(dgram
     ControlledDancer(d, c).step(np.zeros(3))
     want = pytest.approx(fixed) if isinstance(fixed, float) else fixed  # OSC floats: 32 bits
     assert d.fixed_tempo == want and (c.counts.bad, c.counts.applied) == (bad, 1 - bad)
+
+
+@pytest.mark.parametrize(
+    ("dgram", "fixed", "bad"),
+    [
+        (msg(GENRE, "rumba"), "R", 0),
+        (msg(GENRE, "Cha-Cha"), "C", 0),
+        (msg(GENRE, "W"), "W", 0),
+        (msg(GENRE, "auto"), None, 0),  # the estimator's reading again
+        (msg(GENRE, "tango"), "unset", 1),  # a genre this model has not
+        (msg(GENRE, "salsa"), "unset", 1),
+        (msg(GENRE, 3), "unset", 1),
+        (msg(GENRE), "unset", 1),
+        (msg(GENRE, "rumba", "waltz"), "unset", 1),
+    ],
+)
+def test_genre_messages_set_the_genre_or_give_the_estimator_back_or_are_counted(dgram, fixed, bad):
+    c = Controls()
+    c.handle(dgram)
+    d = FakeDancer()
+    ControlledDancer(d, c).step(np.zeros(3))
+    assert d.fixed_genre == fixed and (c.counts.bad, c.counts.applied) == (bad, 1 - bad)
+    assert d.steps == 1  # the frame is danced whatever the message
 
 
 def steered(tmp_path: Path, n: int, seed: int, noise: int) -> tuple:

@@ -83,7 +83,7 @@ def test_play_silent_runs_at_real_time(song, model):
     try:
         r = play([str(song), "--duration", str(SECONDS), "--headless", "--silent", "--quiet",
                   "--model", str(model), "--osc", f"127.0.0.1:{rx.port}",
-                  "--tempo-rate", "0.8"])  # fmt: skip
+                  "--tempo-rate", "0.8", "--genre", "rumba"])  # fmt: skip
     finally:
         time.sleep(0.2)
         rx.close()
@@ -92,6 +92,8 @@ def test_play_silent_runs_at_real_time(song, model):
     check_pace(rx.frames())  # a rate set by hand steps the model, not the frames
     rates = {round(args[0], 6) for _, _, args in rx.messages("/livedance/dancer")}
     assert rates == {0.8}  # from the first frame (a float32 on the wire)
+    heard = [args[1] for _, _, args in rx.messages("/livedance/dancer")]
+    assert heard[-1] == 1 and set(heard) <= {-1, 1}  # the rumba set by hand (--genre), only it
     # even pacing, not bursts at block arrivals (benchmarks/bench_play.py measures it long)
     gaps = np.diff([f[0] for f in rx.frames()])
     # nine frames in ten 40 +/- 5 ms apart (a busy machine delays a few)

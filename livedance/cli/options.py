@@ -257,11 +257,33 @@ def add_tempo_follow(p: argparse.ArgumentParser) -> None:
                    "model (default: the clock's reading)")  # fmt: skip
 
 
+def genre_type(text: str) -> str | None:
+    """``--genre``'s argparse ``type``: a genre's name or code -> its code, ``auto`` -> None."""
+    from livedance.data.dwm import genre_code
+
+    try:
+        return genre_code(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"--genre {err}") from None
+
+
+def add_genre(p: argparse.ArgumentParser) -> None:
+    """``--genre NAME``: the music's genre set by hand (``Dancer.fixed_genre``)."""
+    p.add_argument("--genre", type=genre_type, default=None, metavar="NAME",
+                   help="the music's genre set by hand: cha-cha, rumba, tango or waltz, danced "
+                   "as that genre from the first frame whatever the model's music genre "
+                   "estimator hears (it hears some songs' openings as another genre); a model "
+                   "with a music genre reading, the default one (default: auto, the "
+                   "estimator's reading)")  # fmt: skip
+
+
 def add_sampling(p: argparse.ArgumentParser) -> None:
-    """``--temperature T``, ``--seed N``, ``--no-tempo-follow`` and ``--tempo-rate R``."""
+    """``--temperature T``, ``--seed N``, ``--no-tempo-follow``, ``--tempo-rate R`` and
+    ``--genre NAME``."""
     add_temperature(p)
     add_seed(p, "the dance's random draws")
     add_tempo_follow(p)
+    add_genre(p)
 
 
 def add_quiet(p: argparse.ArgumentParser, what: str = "no progress bar") -> None:
@@ -386,6 +408,7 @@ def show_options(args: argparse.Namespace) -> dict:
         "fullscreen": bool(getattr(args, "fullscreen", False)),
         "tempo_follow": bool(getattr(args, "tempo_follow", True)),
         "tempo_rate": getattr(args, "tempo_rate", None),
+        "genre": getattr(args, "genre", None),
         "monitor": getattr(args, "monitor", None),
     }
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from livedance.cli.options import (
+    add_genre,
     add_model,
     add_quiet,
     add_seed,
@@ -37,6 +38,7 @@ def _replay_one(args: argparse.Namespace, song) -> int:
     from livedance.model import DEFAULT_MODEL
     from livedance.model.dancer import load_dancer
     from livedance.render.video import check_video_path, even_size
+    from livedance.run.hooks import set_genre
     from livedance.run.replay import replay_song, write_outputs
     from livedance.sinks.posefile import check_output_path
 
@@ -56,6 +58,7 @@ def _replay_one(args: argparse.Namespace, song) -> int:
     dancer.temperature = args.temperature
     dancer.tempo_follow = args.tempo_follow
     dancer.fixed_tempo = args.tempo_rate
+    set_genre(dancer, args.genre, args.model or DEFAULT_MODEL)
     rep = replay_song(song, dancer, start=args.start, duration=args.duration, seed=args.seed,
                       progress=not args.quiet)  # fmt: skip
     written = write_outputs(rep, dancer, out, video, size, progress=not args.quiet, view=view)
@@ -71,7 +74,9 @@ def _replay_batch(args: argparse.Namespace, songs) -> int:
     from livedance.errors import ConfigError, OutputError
     from livedance.model import DEFAULT_MODEL
     from livedance.model.checkpoint import load_checkpoint
+    from livedance.model.dancer import load_dancer
     from livedance.render.video import even_size
+    from livedance.run.hooks import set_genre
     from livedance.run.replay import replay_many
 
     if args.out or args.video:
@@ -81,10 +86,12 @@ def _replay_batch(args: argparse.Namespace, songs) -> int:
         raise OutputError(f"output directory {out_dir} does not exist")
     model = args.model or DEFAULT_MODEL
     load_checkpoint(model, reader="numpy")  # an unusable model is one error, not one per song
+    if args.genre is not None:  # ... and so is a genre it cannot dance
+        set_genre(load_dancer(model), args.genre, model)
     items = replay_many(
         songs, model, out_dir, fmt=args.format or "npz", videos=args.videos,
         size=even_size(args.size), seed=args.seed, temperature=args.temperature,
-        tempo_follow=args.tempo_follow, tempo_rate=args.tempo_rate, start=args.start, duration=args.duration,
+        tempo_follow=args.tempo_follow, tempo_rate=args.tempo_rate, genre=args.genre, start=args.start, duration=args.duration,
         jobs=args.jobs, progress=not args.quiet,
     )  # fmt: skip
     done = [i for i in items if not i.error]
@@ -125,5 +132,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_seed(p, "the dance's random draws")
     add_temperature(p)
     add_tempo_follow(p)
+    add_genre(p)
     add_quiet(p)
     p.set_defaults(func=cmd_replay)

@@ -22,6 +22,22 @@ from livedance.skeleton import DWM23
 
 DWM_FPS = 25.0
 GENRE_NAMES = {"C": "cha-cha", "R": "rumba", "T": "tango", "W": "waltz"}  # DANCE_<G>_<N>'s G
+AUTO_GENRE = "auto"  # --genre's default: the music genre estimator's reading
+
+
+def genre_code(text: str) -> str | None:
+    """A genre a performer names (``--genre``, ``/livedance/control/genre``): a name of
+    ``GENRE_NAMES`` or its code, any case, -> the code; ``auto`` -> None (the estimator's
+    reading). ValueError naming the choices for anything else."""
+    t = str(text).strip().lower()
+    if t == AUTO_GENRE:
+        return None
+    for code, name in GENRE_NAMES.items():
+        if t in (name, code.lower()):
+            return code
+    raise ValueError(f"{text!r} is not a genre ({', '.join([AUTO_GENRE, *GENRE_NAMES.values()])})")
+
+
 AUDIO_NAMES = ("audio.mp3", "audio.wav", "audio.flac", "audio.ogg", "audio.m4a")
 
 

@@ -30,6 +30,9 @@ if TYPE_CHECKING:
     from livedance.model.network import DanceModel, State
 
 
+FIXED_GENRE_BIAS = 30.0  # added to the estimator's logit of a genre set by hand (fixed_genre)
+
+
 class Dancer:
     """A trained model ready to dance: raw features in, poses in skeleton units out.
 
@@ -56,6 +59,7 @@ class Dancer:
     ) -> None:
         self._threads = threads
         self._model: DanceModel | None = None
+        self._fixed_genre: str | None = None  # a genre set by hand (fixed_genre)
         self.checkpoint = ckpt
         self.config: ModelConfig = ckpt.config
         self.skeleton: Skeleton = ckpt.skeleton
@@ -101,6 +105,7 @@ class Dancer:
             for p in model.parameters():
                 p.requires_grad_(False)
             self._model = model
+            self._apply_genre()
         return self._model
 
     @property
@@ -184,6 +189,45 @@ class Dancer:
             self._clock = self._new_clock()  # the stream goes on; its clock starts here
         if self._clock is not None:
             self._clock.fixed = self._fixed_tempo
+
+    @property
+    def fixed_genre(self) -> str | None:
+        """A genre set by hand (one of ``genres``' codes, e.g. ``R``), or None: the music genre
+        estimator's reading. Set, the estimator names that genre on every frame (its logit
+        raised by ``FIXED_GENRE_BIAS``), so the network, the priors on the draw, the steady
+        reading and the tempo clock take the music as that genre (a performer who knows the
+        rumba is playing; the estimator hears some songs' openings as another genre). Settable
+        between any two frames (the steady reading then moves over its ~10 s); kept across
+        ``reset``. ValueError for a code not in ``genres`` (a model without a genre reading has
+        none)."""
+        return self._fixed_genre
+
+    @fixed_genre.setter
+    def fixed_genre(self, value: str | None) -> None:
+        if value is not None and value not in self.genres:
+            known = ", ".join(self.genres) or "none: this model has no music genre reading"
+            raise ValueError(f"genre {value!r} is not one of the model's ({known})")
+        self._fixed_genre = value
+        self._apply_genre()
+
+    def _genre_bias(self) -> np.ndarray:
+        """The music genre estimator's bias (G,) float32 with ``fixed_genre`` applied."""
+        b = np.array(self.checkpoint.weights["genre_b"], np.float32)
+        if self._fixed_genre is not None:
+            b[self.genres.index(self._fixed_genre)] += np.float32(FIXED_GENRE_BIAS)
+        return b
+
+    def _apply_genre(self) -> None:
+        """Hand ``_genre_bias`` to the steps: the compiled one and, once built, PyTorch's."""
+        if not self.config.genre_input:
+            return
+        b = self._genre_bias()
+        if self.fast is not None:
+            self.fast.genre_b = b
+        if self._model is not None:
+            import torch
+
+            self._model.genre_b.copy_(torch.from_numpy(b))
 
     @property
     def _follows(self) -> bool:
@@ -276,15 +320,16 @@ class Dancer:
     def music_genre(self, features: np.ndarray) -> np.ndarray:
         """What the model's music genre estimator hears in raw features (T, F), frame by frame
         from a fresh stream: (T, genre_input) float32 probabilities, in the order of the
-        training split's genres (sorted codes), as the network and the genre prior read them.
-        ValueError for a model without one (``genre_input`` 0)."""
+        training split's genres (sorted codes), as the network and the genre prior read them
+        (``fixed_genre`` included). ValueError for a model without one (``genre_input`` 0)."""
         cfg = self.config
         if not cfg.genre_input:
             raise ValueError("this model has no music genre estimator (genre_input is 0)")
         x = self._normalise(self._check(features)).astype(np.float32)
         ctx = music_context(x, self._ctx_channels, *cfg.context_form)
         w = self.checkpoint.weights
-        return genre_probabilities(ctx, w["genre_w"], w["genre_b"], w["genre_mean"], w["genre_std"])
+        return genre_probabilities(ctx, w["genre_w"], self._genre_bias(), w["genre_mean"],
+                                   w["genre_std"])  # fmt: skip
 
     def _normalise(self, f: np.ndarray) -> np.ndarray:
         """Raw features (..., F) -> the model's normalised input, float32."""

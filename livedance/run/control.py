@@ -9,6 +9,10 @@ Listens on 127.0.0.1 only (nothing listens unless asked) for:
 - ``/livedance/control/tempo f``: the dance stepped that many times as fast as the training
   songs from the next frame on (0.5 to 2, as ``--tempo-rate``), whatever the tempo clock reads;
   0 gives the clock its reading back (``Dancer.fixed_tempo`` None);
+- ``/livedance/control/genre s``: the music's genre set by hand from the next frame on (a name,
+  ``cha-cha``, ``rumba``, ``tango`` or ``waltz``, or its code, as ``--genre``); ``auto`` gives
+  the music genre estimator its reading back (``Dancer.fixed_genre`` None); a genre the model
+  has not (a model without a music genre reading has none) is counted as bad;
 - ``/livedance/control/meta``: send ``/livedance/meta`` now (a receiver that just started asks
   for the joint names instead of waiting for the next second).
 
@@ -25,6 +29,7 @@ import socket
 import threading
 from dataclasses import dataclass
 
+from livedance.data.dwm import genre_code
 from livedance.errors import DeviceError
 from livedance.model.clock import fixed_rate
 
@@ -32,6 +37,7 @@ TEMPERATURE = "/livedance/control/temperature"
 RESET = "/livedance/control/reset"
 META = "/livedance/control/meta"
 TEMPO = "/livedance/control/tempo"
+GENRE = "/livedance/control/genre"
 MAX_TEMPERATURE = 10.0
 
 
@@ -54,6 +60,7 @@ class Controls:
         self._lock = threading.Lock()
         self._temperature: float | None = None
         self._tempo: tuple[bool, float | None] = (False, None)  # (asked, the rate; None: read)
+        self._genre: tuple[bool, str | None] = (False, None)  # (asked, the code; None: heard)
         self._reset: tuple[bool, int | None] = (False, None)
         self._meta = False
         self.on_meta = None  # called (model thread) when /livedance/control/meta was asked for
@@ -89,6 +96,16 @@ class Controls:
                 return
             with self._lock:
                 self._tempo = (True, rate)
+        elif address == GENRE:
+            try:
+                if len(args) != 1 or not isinstance(args[0], str):
+                    raise ValueError(args)
+                code = genre_code(args[0])
+            except ValueError:
+                self.counts.bad += 1
+                return
+            with self._lock:
+                self._genre = (True, code)
         elif address == RESET:
             if not args:
                 seed = None
@@ -118,6 +135,7 @@ class Controls:
         with self._lock:
             t, self._temperature = self._temperature, None
             (tempo, rate), self._tempo = self._tempo, (False, None)
+            (genre, code), self._genre = self._genre, (False, None)
             (reset, seed), self._reset = self._reset, (False, None)
             meta, self._meta = self._meta, False
         if meta and self.on_meta is not None:
@@ -126,6 +144,12 @@ class Controls:
             dancer.temperature = t
         if tempo:
             dancer.fixed_tempo = rate
+        if genre:
+            try:
+                dancer.fixed_genre = code
+            except ValueError:  # a genre this model has not: counted, never fatal
+                self.counts.applied -= 1
+                self.counts.bad += 1
         if reset:
             dancer.reset(seed)
 

@@ -114,6 +114,22 @@ def genre_names(dancer) -> tuple[str, ...]:
     return tuple(GENRE_NAMES.get(c, c) for c in getattr(dancer, "genres", ()))
 
 
+def set_genre(dancer, code: str | None, model) -> None:
+    """``dancer.fixed_genre = code`` (``Dancer.fixed_genre``; None: the estimator's reading),
+    or ConfigError naming ``--genre`` and ``model`` where the model has no such genre."""
+    from livedance.errors import ConfigError
+
+    try:
+        dancer.fixed_genre = code
+    except ValueError:
+        names = ", ".join(genre_names(dancer))
+        has = f"its genres are {names}" if names else "it has no music genre reading"
+        raise ConfigError(
+            f"--genre {GENRE_NAMES.get(code, code)}: {model} cannot dance a genre set by hand "
+            f"({has})"
+        ) from None
+
+
 class DancerOut:
     """What the dancer follows, for ``/livedance/dancer``: each frame it sets ``dancer`` on every
     sink that has that attribute (``OscSender``) to the tempo clock's rate (``Dancer.tempo_rate``,
@@ -140,9 +156,15 @@ class DancerOut:
 
     def status(self) -> str:
         """The status line's part: the genre heard, with its weight, and the dancer's tempo
-        (``set`` after it where the rate was set by hand: ``Dancer.fixed_tempo``)."""
+        (each with ``set`` after it where it was set by hand: ``Dancer.fixed_genre``,
+        ``Dancer.fixed_tempo``)."""
         rate, genre, weight = self.values()
-        heard = f"hears {self.names[genre]} {weight:.2f}, " if genre >= 0 else ""
+        set_ = getattr(self.dancer, "fixed_genre", None) is not None
+        heard = (
+            f"hears {self.names[genre]} {weight:.2f}{' set' if set_ else ''}, "
+            if genre >= 0
+            else ""
+        )
         fixed = getattr(self.dancer, "fixed_tempo", None) is not None
         return f"{heard}tempo {rate:.2f}x{' set' if fixed else ''}"
 

@@ -275,15 +275,21 @@ _worker_dancer = None
 
 
 def _batch_init(
-    model: str, temperature: float = 1.0, tempo_follow: bool = True, tempo_rate: float | None = None
+    model: str,
+    temperature: float = 1.0,
+    tempo_follow: bool = True,
+    tempo_rate: float | None = None,
+    genre: str | None = None,
 ) -> None:
     global _worker_dancer
     from livedance.model.dancer import load_dancer
+    from livedance.run.hooks import set_genre
 
     _worker_dancer = load_dancer(model)
     _worker_dancer.temperature = temperature
     _worker_dancer.tempo_follow = tempo_follow
     _worker_dancer.fixed_tempo = tempo_rate
+    set_genre(_worker_dancer, genre, model)
 
 
 def _batch_one(args: tuple) -> BatchItem:
@@ -312,6 +318,7 @@ def replay_many(
     temperature: float = 1.0,
     tempo_follow: bool = True,
     tempo_rate: float | None = None,
+    genre: str | None = None,
     start: float = 0.0,
     duration: float | None = None,
     jobs: int = 1,
@@ -343,7 +350,7 @@ def replay_many(
     items: list[BatchItem] = []
     try:
         if jobs <= 1:
-            _batch_init(str(model), temperature, tempo_follow, tempo_rate)
+            _batch_init(str(model), temperature, tempo_follow, tempo_rate, genre)
             results = map(_batch_one, tasks)
             pool = None
         else:
@@ -351,7 +358,7 @@ def replay_many(
             ctx = multiprocessing.get_context("spawn")
             pool = ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_batch_init,
                                        initargs=(str(model), temperature, tempo_follow,
-                                                 tempo_rate))  # fmt: skip
+                                                 tempo_rate, genre))  # fmt: skip
             results = pool.map(_batch_one, tasks)
         for item in results:
             items.append(item)

@@ -64,7 +64,7 @@ from typing import Protocol
 import numpy as np
 
 from livedance.errors import DeviceError
-from livedance.run.hooks import PoseChain, build_hooks, genre_names
+from livedance.run.hooks import PoseChain, build_hooks, genre_names, set_genre
 from livedance.run.stats import Histogram, LiveStats, rss_mb
 from livedance.sinks.osc import DEFAULT_PORT, OscSender, OscTarget, open_socket
 
@@ -630,6 +630,7 @@ class SessionOptions:
     temperature: float = 1.0  # sampling temperature (0: calm and deterministic)
     tempo_follow: bool = True  # the dance follows the music's tempo (a model with a tempo clock)
     tempo_rate: float | None = None  # a tempo rate set by hand (Dancer.fixed_tempo); None: read
+    genre: str | None = None  # a genre code set by hand (Dancer.fixed_genre); None: heard
     control_port: int | None = None  # OSC control input on 127.0.0.1 (run.control); None: none
     gate_db: float | None = None  # rest in silence below this input level (run.gate); None: off
     gain_db: float = 0.0  # input gain before the features (quiet inputs)
@@ -721,6 +722,7 @@ def run_session(
     dancer.temperature = opts.temperature
     dancer.tempo_follow = opts.tempo_follow
     dancer.fixed_tempo = opts.tempo_rate
+    set_genre(dancer, opts.genre, model_path)
     dancer.reset(opts.seed)  # Session.start's reset() keeps this seed
     source = renderer = session = control = None
     sinks: list[Sink] = []
