@@ -89,7 +89,7 @@ def test_the_real_genres_stand_ins_differ_more_than_the_majoritys(dwm_dir) -> No
 
 
 @pytest.mark.skipif(not SAMPLING_MODEL.is_file(), reason="shipped model not present")
-def test_the_never_wrong_estimator_names_the_songs_genre_on_every_frame_and_changes_nothing_else(
+def test_with_each_songs_genre_set_the_rumba_heard_as_a_waltz_is_danced_further_from_them(
     dwm_dir,
 ) -> None:
     from livedance.eval import harness as ev
@@ -97,20 +97,17 @@ def test_the_never_wrong_estimator_names_the_songs_genre_on_every_frame_and_chan
 
     script = _script()
     dancer = load_dancer(SAMPLING_MODEL)
-    _, test = ev.load_split(str(dwm_dir), "test")
-    r6 = ev.clip_sequence(next(s for s in test if s.name == "DANCE_R_6"), 30.0)
-    heard = dancer.music_genre(r6.features).argmax(1)
-    rumba = dancer.genres.index("R")
-    assert (heard != rumba).mean() > 0.5  # its quiet opening: heard as a waltz as trained
-    oracle = script.oracle_dancer(dancer, "R")
-    assert (oracle.music_genre(r6.features).argmax(1) == rumba).all()
-    changed = [k for k, v in dancer.checkpoint.weights.items()
-               if not np.array_equal(v, oracle.checkpoint.weights[k])]  # fmt: skip
-    assert changed == ["genre_b"] and dancer.music_genre(r6.features).argmax(1).tolist() == (
-        heard.tolist()  # the model it was copied from is as it was
-    )
-    a, b = (d.generate(r6.features, seed=0)[0] for d in (dancer, oracle))
-    assert a.shape == b.shape and not np.array_equal(a, b)  # the dance hears the rumba
+    split, test = ev.load_split(str(dwm_dir), "test")
+    test = [ev.clip_sequence(s, 20.0) for s in test]  # DANCE_R_6's opening: heard as a waltz
+    train = list(split.train)
+    reference = ev.build_reference(train, train[0].skeleton, train[0].fps)
+    lines = script.measure_fixed(dancer, test, test, train, reference, 1, "title")
+    assert lines[:2] == ["title", ""] and len(lines) == 6
+    heard, set_ = ([c.strip() for c in line.strip("|").split("|")] for line in lines[4:])
+    assert heard[0] == "the estimator's reading" and set_[0] == "each song's own, set by hand"
+    rumba = [float(row[2].split("x")[0]) for row in (heard, set_)]
+    assert rumba[1] > rumba[0] + 0.1, rumba
+    assert dancer.fixed_genre is None  # given back after the study
 
 
 @pytest.mark.skipif(not DETERMINISTIC_MODEL.is_file(), reason="paper model not present")
