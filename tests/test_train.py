@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import wave
 from pathlib import Path
 
@@ -267,6 +268,37 @@ def test_cli_trains_a_coco18_model_from_openpose_json(tmp_path: Path, capsys) ->
 
     joints, root = Dancer(ck).generate(np.zeros((5, 28), np.float32))
     assert joints.shape == (5, 18, 2) and root is None
+
+
+def test_training_pins_pytorchs_avx2_kernels_where_the_cpu_has_them(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from livedance.cli.train import KERNELS, cpu_flags, pin_kernels
+
+    env: dict = {}
+    assert pin_kernels(env, {"sse2", "avx2", "avx512f"}) == KERNELS == "avx2"
+    assert env == {"ATEN_CPU_CAPABILITY": "avx2"}
+    env = {"ATEN_CPU_CAPABILITY": "default"}  # the user's own choice is kept
+    assert pin_kernels(env, {"avx2"}) is None and env == {"ATEN_CPU_CAPABILITY": "default"}
+    env = {}
+    assert pin_kernels(env, {"sse2", "neon"}) is None and env == {}  # a CPU without them
+    info = tmp_path / "cpuinfo"
+    info.write_text("processor\t: 0\nflags\t\t: fpu sse2 avx2\nbugs\t\t: none\n")
+    assert cpu_flags(info) == {"fpu", "sse2", "avx2"} and cpu_flags(tmp_path / "none") == set()
+    if "avx2" not in cpu_flags():
+        pytest.skip("this CPU has no AVX2: nothing to pin")
+    data = write_openpose_dataset(tmp_path / "op")
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text("[model]\nhidden = 8\nenc_layers = 1\ndec_layers = 1\nlookback = 4\n"
+                   "[train]\nbatch_size = 4\nchunk = 10\nchunks_per_epoch = 8\nthreads = 1\n")  # fmt: skip
+    out = tmp_path / "pinned.pt"
+    run_env = {k: v for k, v in os.environ.items() if k != "ATEN_CPU_CAPABILITY"}
+    r = subprocess.run([sys.executable, "-m", "livedance", "train", "--data", str(data),
+                        "--config", str(cfg), "--epochs", "1", "--out", str(out), "--quiet"],
+                       env=run_env, capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert load_checkpoint(out, skeleton="coco18").training["cpu_kernels"] == "AVX2"
 
 
 @pytest.mark.parametrize(

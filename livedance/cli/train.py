@@ -3,17 +3,45 @@
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
 
 from livedance.cli.options import add_quiet, number_type, seed_type
+
+# PyTorch's CPU kernels that training runs on (``ATEN_CPU_CAPABILITY``) where the CPU has them
+# and the environment names none. PyTorch takes the widest a CPU has, and its AVX-512 kernels
+# round otherwise than its AVX2 ones: the shipped models were trained on AVX2, and on an AVX-512
+# machine the same config gave another model (its first epoch's loss 6.086623478 against
+# 6.086623597) until the kernels were pinned (models/README.md, "make train on another CPU").
+KERNELS = "avx2"
 
 # livedance.model.network.ARCHS, written out so that building the parser needs no torch
 # (tests/test_cli.py checks that they agree).
 ARCHS: tuple[str, ...] = ("lstm-sa", "lstm", "am", "sa", "cnn")
 
 
-def _run(args: argparse.Namespace) -> int:
-    from pathlib import Path
+def cpu_flags(cpuinfo: str | os.PathLike = "/proc/cpuinfo") -> set[str]:
+    """The CPU's feature flags (Linux's ``/proc/cpuinfo``), empty where that cannot be read."""
+    try:
+        text = Path(cpuinfo).read_text(errors="replace")
+    except OSError:
+        return set()
+    line = next((ln for ln in text.splitlines() if ln.startswith("flags")), "")
+    return set(line.partition(":")[2].split())
 
+
+def pin_kernels(environ=os.environ, flags: set[str] | None = None) -> str | None:
+    """Set ``ATEN_CPU_CAPABILITY`` to ``KERNELS`` where the CPU has AVX2 and it is not set
+    already (a user's own choice is kept), before PyTorch runs a kernel (it reads it then);
+    returns what it set, or None."""
+    if "ATEN_CPU_CAPABILITY" in environ or KERNELS not in (cpu_flags() if flags is None else flags):
+        return None
+    environ["ATEN_CPU_CAPABILITY"] = KERNELS
+    return KERNELS
+
+
+def _run(args: argparse.Namespace) -> int:
+    pin_kernels()  # first: before any PyTorch kernel of this process
     from livedance.train.config import RunConfig, TrainConfig, load_config
     from livedance.train.loop import loss_plot_path, run_training
 

@@ -1096,6 +1096,7 @@ def run_training(
         "seconds": round(res.seconds, 1),
         "threads": cfg.threads,
         "torch": torch.__version__,
+        "cpu_kernels": torch.backends.cpu.get_cpu_capability(),  # livedance.cli.train.KERNELS
         "parameters": count_parameters(res.model),
         "genres": sorted({s.genre for s in split.train}),
     }
