@@ -6,6 +6,7 @@ Tests import from here, never from each other.
 
 from __future__ import annotations
 
+import importlib.util
 import socket
 import struct
 import subprocess
@@ -31,6 +32,14 @@ def run_cli(
     """``python -m livedance ARGS`` from the repository root, output captured as text."""
     return subprocess.run([sys.executable, "-m", "livedance", *args], cwd=REPO, env=env,
                           capture_output=True, text=True, timeout=timeout)  # fmt: skip
+
+
+def load_script(name: str):
+    """The study script ``models/<name>.py`` as a module (its ``main`` does not run)."""
+    spec = importlib.util.spec_from_file_location(name, REPO / "models" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def one_error_line(r: subprocess.CompletedProcess) -> str:

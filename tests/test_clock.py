@@ -365,15 +365,11 @@ def test_a_waltz_played_slower_at_its_pitch_through_the_live_extractor_is_danced
     """End to end, as a microphone hears a DJ slow a song down: DANCE_W_7's first 80 s played
     0.8 times as fast at its pitch (libavfilter's atempo) and through the streaming extractor at
     the live hop; the clock reads about 0.8 by the end. At its own tempo it stays at 1."""
-    import importlib.util
-
-    from helpers import REPO
+    from helpers import load_script
 
     from livedance.model.dancer import Dancer
 
-    spec = importlib.util.spec_from_file_location("tempo_study", REPO / "models/tempo_study.py")
-    study = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(study)
+    study = load_script("tempo_study")
     ck, _, song = waltz
     path = dwm_dir / song.name / "audio.mp3"
     dancer = Dancer(ck)

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-from helpers import REPO
+from helpers import REPO, load_script
 
 from livedance.model import DETERMINISTIC_MODEL, SAMPLING_MODEL
 
@@ -16,10 +15,7 @@ SCRIPT = REPO / "models" / "difference_ceiling.py"
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("difference_ceiling", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("difference_ceiling")
 
 
 def test_the_pairs_are_classed_by_their_genres_and_weighed_against_the_real_pairs() -> None:

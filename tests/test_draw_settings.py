@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 
@@ -97,9 +96,6 @@ def test_every_draw_setting_is_danced_alike_by_both_steps(tmp_path) -> None:
            "piece_genre_start": 1.5, "piece_next_release": 0.5, "piece_phase": 150.0,
            "piece_phase_member": 750.0, "tempo_follow": 2.0, "tempo_gain": 1.1}  # fmt: skip
     base = load_checkpoint(SAMPLING_MODEL, reader="numpy")
-    spec = importlib.util.spec_from_file_location("draw_settings", SCRIPT)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
     # every one but the song prior, off in the shipped model (the phase prior acts only while a
     # waltz is heard, which these features may not be: tests/test_phase_prior.py has the two
     # steps alike with it acting)

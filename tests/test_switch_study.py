@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-from helpers import REPO
+from helpers import REPO, load_script
 
 from livedance.model import SAMPLING_MODEL
 
@@ -17,10 +16,7 @@ pytestmark = pytest.mark.skipif(not SAMPLING_MODEL.is_file(), reason="shipped mo
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("switch_study", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("switch_study")
 
 
 def test_a_reset_takes_the_named_parts_back_to_a_fresh_streams_and_leaves_the_rest() -> None:

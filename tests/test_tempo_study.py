@@ -4,11 +4,10 @@ card's "The dance's tempo (stop 35)"."""
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 
 import numpy as np
 import pytest
-from helpers import REPO
+from helpers import load_script
 
 from livedance.model import SAMPLING_MODEL
 
@@ -16,10 +15,7 @@ FPS = 25.0
 
 
 def _script(name: str):
-    spec = importlib.util.spec_from_file_location(name, REPO / "models" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(name)
 
 
 def test_the_slip_is_zero_where_a_row_goes_on_as_its_source_went_on() -> None:

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 from types import SimpleNamespace
 
 import pytest
-from helpers import REPO
+from helpers import REPO, load_script
 
 from livedance.model import DETERMINISTIC_MODEL, SAMPLING_MODEL
 
@@ -16,10 +15,7 @@ SCRIPT = REPO / "models" / "trainings.py"
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("trainings", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("trainings")
 
 
 def _figs(div: float, genre: float, every: bool) -> dict:
