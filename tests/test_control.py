@@ -13,6 +13,7 @@ from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
 from pythonosc.osc_message_builder import OscMessageBuilder
 
 from livedance.errors import DeviceError
+from livedance.model import DETERMINISTIC_MODEL, SAMPLING_MODEL
 from livedance.model.dancer import load_dancer
 from livedance.run.control import (
     GENRE,
@@ -312,3 +313,25 @@ def test_replay_tempo_rate(tmp_path: Path) -> None:
     argv = ["replay", *map(str, songs), "--model", str(model), "--out-dir", str(out), "--quiet"]
     assert main([*argv, "--tempo-rate", "0.8", "--jobs", "2"]) == 0
     np.testing.assert_array_equal(np.load(out / "a.npz")["poses"], slow)
+
+
+@pytest.mark.skipif(not DETERMINISTIC_MODEL.is_file(), reason="paper model not present")
+def test_a_genre_sent_to_a_real_model_is_taken_or_counted_never_fatal() -> None:
+    """The default model takes ``/livedance/control/genre rumba`` from the next frame (its steady
+    reading then names the rumba) and ``auto`` back; the paper's model, without a genre reading,
+    counts it as bad and dances on."""
+    feats = np.zeros((30, 28), np.float32)
+    c = Controls()
+    shipped = ControlledDancer(load_dancer(SAMPLING_MODEL), c)
+    c.handle(msg(GENRE, "rumba"))
+    shipped.run(feats)
+    assert shipped.fixed_genre == "R" and shipped.genre_heard[0] == shipped.genres.index("R")
+    c.handle(msg(GENRE, "auto"))
+    shipped.run(feats[:1])
+    assert shipped.fixed_genre is None and (c.counts.applied, c.counts.bad) == (2, 0)
+    c = Controls()
+    paper = ControlledDancer(load_dancer(DETERMINISTIC_MODEL), c)
+    c.handle(msg(GENRE, "waltz"))
+    joints, _ = paper.step(feats[0])
+    assert np.isfinite(joints).all() and paper.fixed_genre is None
+    assert (c.counts.applied, c.counts.bad) == (0, 1)
