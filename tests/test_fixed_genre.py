@@ -134,3 +134,19 @@ def test_replay_genre_dances_the_genre_set_with_one_song_and_with_several(tmp_pa
     assert one_error_line(r).startswith(
         "livedance: error: --genre 'salsa' is not a genre (auto, cha-cha, rumba, tango, waltz)"
     )
+
+
+@needs_model
+def test_a_genre_set_on_one_dancer_leaves_another_of_the_same_checkpoint_as_it_was(opening):
+    from livedance.model.checkpoint import load_checkpoint
+    from livedance.model.dancer import Dancer
+
+    ck = load_checkpoint(SAMPLING_MODEL)
+    f = opening.features[:100]
+    a, b = Dancer(ck, fast=False), Dancer(ck, fast=False)  # both on the checkpoint's PyTorch model
+    plain = b.generate(f, seed=0)[0]
+    a.fixed_genre = "R"
+    assert not np.allclose(a.generate(f, seed=0)[0], plain)
+    np.testing.assert_array_equal(b.generate(f, seed=0)[0], plain)
+    a.fixed_genre = None
+    np.testing.assert_array_equal(a.generate(f, seed=0)[0], plain)

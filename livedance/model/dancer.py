@@ -227,6 +227,10 @@ class Dancer:
         if self._model is not None:
             import torch
 
+            if self._model is self.checkpoint._model:  # the checkpoint's, maybe another's too
+                if self._fixed_genre is None:
+                    return  # its own bias already
+                self._model = copy.deepcopy(self._model)  # this dancer's from now on
             self._model.genre_b.copy_(torch.from_numpy(b))
 
     @property
