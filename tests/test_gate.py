@@ -85,16 +85,18 @@ def _dances_again(returns: list[float]) -> None:
     assert np.mean(returns) > 0.7, returns
 
 
-def _sessions(audio: np.ndarray, rate: int, gate_db: float | None, block: int | None = None):
+def _sessions(audio: np.ndarray, rate: int, gate_db: float | None, block: int | None = None,
+              genre: str | None = None):  # fmt: skip
     """The shipped model through the session's frame hooks on the features of ``audio`` (pushed
-    whole, or in blocks of ``block`` samples), once per seed in ``SEEDS``: yields (world joints
-    (T, J, 3), the chain)."""
+    whole, or in blocks of ``block`` samples), once per seed in ``SEEDS``, with ``genre`` set by
+    hand (``Dancer.fixed_genre``): yields (world joints (T, J, 3), the chain)."""
     from livedance.features import FeatureExtractor
     from livedance.model.dancer import load_dancer
     from livedance.run.hooks import build_hooks
     from livedance.run.session import SessionOptions
 
     dancer = load_dancer(MODEL)
+    dancer.fixed_genre = genre
     ex = FeatureExtractor(dancer.feature_config, input_rate=rate)
     step = len(audio) if block is None else block
     feats = np.concatenate([ex.push(audio[i : i + step]) for i in range(0, len(audio), step)])
@@ -108,15 +110,17 @@ def _sessions(audio: np.ndarray, rate: int, gate_db: float | None, block: int | 
         yield np.array(world), chain
 
 
-def test_rest_in_silence_with_the_shipped_model(song):
-    """Real music, 4 s of silence, real music again: the frame hooks as the session runs them."""
+@pytest.mark.parametrize("genre", [None, "C"])
+def test_rest_in_silence_with_the_shipped_model(song, genre):
+    """Real music, 4 s of silence, real music again: the frame hooks as the session runs them;
+    also with the song's genre (a cha-cha) set by hand, as ``--genre cha-cha``."""
     from livedance.audio.decode import load_audio
 
     a, rate = load_audio(song, start=40, duration=8)
     b, _ = load_audio(song, start=48, duration=5)
     audio = np.concatenate([a, np.zeros((4 * rate, a.shape[1]), np.float32), b])
     returns = []
-    for world, chain in _sessions(audio, rate, GATE_DB, block=4096):
+    for world, chain in _sessions(audio, rate, GATE_DB, block=4096, genre=genre):
         returns.append(_check_rest_and_return(world, silence_at=8.0, music_at=12.0))
         # at rest the model pauses: from the gate's full rest (closed 0.5 s after the silence
         # began, then 1 s of easing) until the music returns, about 2.5 s of the 4

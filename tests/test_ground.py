@@ -47,12 +47,15 @@ def test_real_dances_are_grounded(dwm_dir, name):
     assert abs(np.median(before)) > 0.02 or np.percentile(before, 90) > P90_M
 
 
-def test_generated_dance_is_grounded(song):
-    """The shipped model on a real song: its root floats 11-22 cm up; grounded, it stands."""
+@pytest.mark.parametrize("genre", [None, "C", "W"])
+def test_generated_dance_is_grounded(song, genre):
+    """The shipped model on a real song: its root floats 11-22 cm up; grounded, it stands; also
+    with the song's genre (a cha-cha) or another set by hand (``--genre``)."""
     from livedance.data.cache import cached_features
     from livedance.model.dancer import load_dancer
 
     dancer = load_dancer(MODEL)
+    dancer.fixed_genre = genre
     feats = cached_features(song, dancer.feature_config)[: int(60 * FPS)]
     joints, root = dancer.generate(feats)
     held, grounded = Grounder(DWM23, FPS).run(joints, root)
