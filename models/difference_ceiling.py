@@ -31,7 +31,7 @@ validation split, of the same make-up, for the first):
    10 s (the eval's chains of two test songs as one stream, the second song's genre set at the
    change, as a performer would send ``/livedance/control/genre``).
 
-About 2 minutes at 5 seeds.
+About 3 minutes at 20 seeds on two cores.
 """
 
 from __future__ import annotations
@@ -51,6 +51,7 @@ from livedance.errors import LivedanceError  # noqa: E402
 from livedance.eval import genre as G  # noqa: E402
 from livedance.eval import harness as ev  # noqa: E402
 from livedance.eval import metrics  # noqa: E402
+from livedance.eval.sampled import memo_generate  # noqa: E402
 from livedance.model.dancer import Dancer, load_dancer  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data" / "dwm"
@@ -137,44 +138,46 @@ def spread(v) -> str:
     return f"{v.mean():.2f}x ({v.min():.2f}-{v.max():.2f}x)"
 
 
-def measure_stand_ins(splits: dict, train: list, reference, fps: float, draws: int) -> list[str]:
+STAND_INS = ("own", "any", "waltz")  # stand_ins' kinds, measurement 1's columns
+
+
+def stand_in_means(seqs: list, train: list, which: str, reference, draws: int) -> list:
+    """``draws`` seeded draws of ``stand_ins`` for ``seqs``, each as its ``song_means``."""
+    rng = np.random.default_rng(0)
+    kin = [[metrics.kinetic_features(p, reference.fps) for p in stand_ins(seqs, train, which, rng)]
+           for _ in range(draws)]  # fmt: skip
+    return [song_means(k, reference) for k in kin]
+
+
+def measure_stand_ins(splits: dict, means: dict, reference) -> list[str]:
+    """Measurement 1's table: for each split's songs (``splits``: name -> songs), the songs'
+    difference of each kind of stand-in (``means[name, kind]``: ``stand_in_means``') over the
+    real dances' (``harness.song_diversity``'s figure, of the same means)."""
+    draws = len(next(iter(means.values())))
     lines = ["1. real motion standing in for each held-out song's dance "
              f"({draws} draws): the songs' difference over the real dances'", "",
              "| split | own genre | any genre | a waltz |", "|---|---|---|---|"]  # fmt: skip
     for part, seqs in splits.items():
-        real = ev.song_diversity([metrics.kinetic_features(s.poses, fps) for s in seqs], reference)
+        real_means = song_means([metrics.kinetic_features(s.poses, reference.fps) for s in seqs],
+                                reference)  # fmt: skip
+        real = metrics.diversity(real_means)
         cells = []
-        for which in ("own", "any", "waltz"):
-            rng = np.random.default_rng(0)
-            got = [
-                ev.song_diversity(
-                    [metrics.kinetic_features(p, fps) for p in stand_ins(seqs, train, which, rng)],
-                    reference,
-                ) / real
-                for _ in range(draws)
-            ]  # fmt: skip
+        for which in STAND_INS:
+            got = [metrics.diversity(m) / real for m in means[part, which]]
             cells.append(f"{spread(got)}; at least 1x on {sum(g >= 1 for g in got)}")
         lines.append(f"| {part} ({len(seqs)} songs) | " + " | ".join(cells) + " |")
     return lines
 
 
-def measure_pairs(test: list, train: list, reference, real_k: list, gen_k: dict, draws: int,
+def measure_pairs(test: list, reference, real_k: list, gen_k: dict, own_means: list,
                   title: str) -> list[str]:  # fmt: skip
     """Measurement 2's table: each class of the test songs' pairs, the checkpoint's dances
-    (``gen_k``: seed -> each song's kinetic windows) and the own-genre stand-ins against the real
-    dances (``real_k``)."""
+    (``gen_k``: seed -> each song's kinetic windows) and the own-genre stand-ins (``own_means``:
+    ``stand_in_means``') against the real dances (``real_k``)."""
     genres = [s.genre for s in test]
     real = pair_distances(song_means(real_k, reference))
     gen = [pair_distances(song_means(ks, reference)) for ks in gen_k.values()]
-    rng = np.random.default_rng(0)
-    fps = reference.fps
-    own = [
-        pair_distances(song_means(
-            [metrics.kinetic_features(p, fps) for p in stand_ins(test, train, "own", rng)],
-            reference,
-        ))
-        for _ in range(draws)
-    ]  # fmt: skip
+    own = [pair_distances(m) for m in own_means]
     lines = [
         title,
         "",
@@ -223,28 +226,29 @@ def measure_heard(dancer, test: list, train: list, reference, real_k: list, gen_
     return lines
 
 
-def measure_fixed(dancer: Dancer, test: list, held: list, train: list, reference, seeds: int,
-                   title: str) -> list[str]:  # fmt: skip
-    """Measurement 4's table: the dance with the estimator's reading and with each song's own
-    genre set by hand (``Dancer.fixed_genre``)."""
+def measure_fixed(dancer: Dancer, generate, test: list, held: list, train: list, reference,
+                  real_k: list, seeds: int, title: str) -> list[str]:  # fmt: skip
+    """Measurement 4's table: the dance with the estimator's reading (``generate``, the
+    dancer's ``sampled.memo_generate``, whose dances the other measurements made already) and
+    with each song's own genre set by hand (``Dancer.fixed_genre``)."""
     fps, names = reference.fps, dancer.feature_config.names
     clf = G.fit([t.poses for t in train], [t.genre for t in train], reference.skeleton, fps)
     genres = [s.genre for s in test]
     real_rows = ev.evaluate_dances([s.poses for s in test], test, reference, names)
-    real_pairs = pair_distances(
-        song_means([metrics.kinetic_features(s.poses, fps) for s in test], reference)
-    )
+    real_pairs = pair_distances(song_means(real_k, reference))
 
     def dance(k: int, fixed: bool, *songs) -> np.ndarray:
         """``songs`` danced as one stream from a fresh one with seed ``k``, each with its own
         genre set from its first frame where ``fixed`` (a performer's ``--genre``, then
         ``/livedance/control/genre`` at the change)."""
+        if not fixed:  # the estimator's reading: the dance generate made, or makes once
+            return generate(np.concatenate([s.features for s in songs]), k)
         dancer.reset(k)
         out = []
         try:
             for s in songs:
                 dancer.fixed_genre = s.genre if fixed and s.genre in dancer.genres else None
-                out.append(dancer.run(s.features)[0][: len(s)])
+                out.append(dancer.run(s.features)[0])
         finally:
             dancer.fixed_genre = None
         return np.concatenate(out)
@@ -288,15 +292,15 @@ def study(model: str, data: str, seeds: int, draws: int) -> None:
     fps = train[0].fps
     reference = ev.build_reference(train, train[0].skeleton, fps)
     splits = {"test": test, "validation": list(split.val)}
-    print("\n".join(measure_stand_ins(splits, train, reference, fps, draws)))
+    means = {(part, which): stand_in_means(seqs, train, which, reference, draws)
+             for part, seqs in splits.items() for which in STAND_INS}  # fmt: skip
+    print("\n".join(measure_stand_ins(splits, means, reference)))
     real_k = [metrics.kinetic_features(s.poses, fps) for s in test]
-    gen_k = {
-        k: [metrics.kinetic_features(dancer.generate(s.features, seed=k)[0][: len(s)], fps)
-            for s in test]
-        for k in range(seeds)
-    }  # fmt: skip
+    generate = memo_generate(dancer)  # each song's dance at each seed, made once
+    gen_k = {k: [metrics.kinetic_features(generate(s.features, k), fps) for s in test]
+             for k in range(seeds)}  # fmt: skip
     print()
-    print("\n".join(measure_pairs(test, train, reference, real_k, gen_k, draws, (
+    print("\n".join(measure_pairs(test, reference, real_k, gen_k, means["test", "own"], (
         f"2. the test songs' pairs: their mean distance over the real dances' ({model}, seeds "
         f"0-{seeds - 1}; the own-genre stand-ins, {draws} draws)"))))  # fmt: skip
     print()
@@ -305,7 +309,8 @@ def study(model: str, data: str, seeds: int, draws: int) -> None:
         "each 4-s window: distance from the real test waltzes (standardised kinetic features), "
         f"the checkpoint's dances over seeds 0-{seeds - 1}"))))  # fmt: skip
     print()
-    print("\n".join(measure_fixed(dancer, test, test + list(split.val), train, reference, seeds, (
+    held = test + list(split.val)
+    print("\n".join(measure_fixed(dancer, generate, test, held, train, reference, real_k, seeds, (
         "4. the held-out songs danced with their own genre set by hand (Dancer.fixed_genre, "
         f"--genre: an estimator never wrong), seeds 0-{seeds - 1}; every song's genre of the "
         f"{len(test) + len(split.val)} held-out songs, the tango not a target"))))  # fmt: skip

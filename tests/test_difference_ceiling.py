@@ -78,7 +78,10 @@ def test_the_real_genres_stand_ins_differ_more_than_the_majoritys(dwm_dir) -> No
     test = [ev.clip_sequence(s, 20.0) for s in test]
     train = list(split.train)
     reference = ev.build_reference(train, train[0].skeleton, train[0].fps)
-    lines = script.measure_stand_ins({"test": test}, train, reference, train[0].fps, 5)
+    means = {
+        ("test", w): script.stand_in_means(test, train, w, reference, 5) for w in script.STAND_INS
+    }
+    lines = script.measure_stand_ins({"test": test}, means, reference)
     own, _, waltz = (c.split(";")[0] for c in lines[-1].split(" | ")[1:4])
     assert float(own.split("x")[0]) > 2 * float(waltz.split("x")[0])  # genre is the difference
     assert lines[-1].startswith("| test (6 songs) |") and "at least 1x on" in lines[-1]
@@ -89,6 +92,8 @@ def test_with_each_songs_genre_set_the_rumba_heard_as_a_waltz_is_danced_further_
     dwm_dir,
 ) -> None:
     from livedance.eval import harness as ev
+    from livedance.eval import metrics
+    from livedance.eval.sampled import memo_generate
     from livedance.model.dancer import load_dancer
 
     script = _script()
@@ -97,7 +102,9 @@ def test_with_each_songs_genre_set_the_rumba_heard_as_a_waltz_is_danced_further_
     test = [ev.clip_sequence(s, 20.0) for s in test]  # DANCE_R_6's opening: heard as a waltz
     train = list(split.train)
     reference = ev.build_reference(train, train[0].skeleton, train[0].fps)
-    lines = script.measure_fixed(dancer, test, test, train, reference, 1, "title")
+    real_k = [metrics.kinetic_features(s.poses, reference.fps) for s in test]
+    lines = script.measure_fixed(dancer, memo_generate(dancer), test, test, train, reference,
+                                 real_k, 1, "title")  # fmt: skip
     assert lines[:2] == ["title", ""] and len(lines) == 6
     heard, set_ = ([c.strip() for c in line.strip("|").split("|")] for line in lines[4:])
     assert heard[0] == "the estimator's reading" and set_[0] == "each song's own, set by hand"
