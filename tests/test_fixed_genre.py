@@ -150,3 +150,20 @@ def test_a_genre_set_on_one_dancer_leaves_another_of_the_same_checkpoint_as_it_w
     np.testing.assert_array_equal(b.generate(f, seed=0)[0], plain)
     a.fixed_genre = None
     np.testing.assert_array_equal(a.generate(f, seed=0)[0], plain)
+
+
+@needs_model
+def test_the_evals_memo_of_dances_tells_a_genre_set_by_hand_from_the_estimators(opening) -> None:
+    from livedance.eval.sampled import memo_generate
+    from livedance.model.dancer import load_dancer
+
+    d = load_dancer(SAMPLING_MODEL)
+    generate = memo_generate(d)
+    f = opening.features[:100]
+    plain = generate(f, 3)
+    d.fixed_genre = "R"
+    rumba = generate(f, 3)
+    assert not np.array_equal(rumba, plain)
+    np.testing.assert_array_equal(rumba, d.generate(f, seed=3)[0])
+    d.fixed_genre = None
+    assert generate(f, 3) is plain  # made once

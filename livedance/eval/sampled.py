@@ -295,14 +295,16 @@ def music_switch_lines(dancer, groups: list[list]) -> list[str]:
 
 
 def memo_generate(dancer):
-    """``generate(features, seed=0) -> joints``: the dancer's dance at its temperature, made once
-    per song, seed and temperature: a song's own dance is also another's wrong-song dance, and
-    the table's dances are the seeds', the diversity's and the genre's."""
-    made: dict[tuple[float, int, bytes], np.ndarray] = {}
+    """``generate(features, seed=0) -> joints``: the dancer's dance at its temperature (and its
+    genre set by hand, ``Dancer.fixed_genre``), made once per song, seed, temperature and genre
+    set: a song's own dance is also another's wrong-song dance, and the table's dances are the
+    seeds', the diversity's and the genre's."""
+    made: dict[tuple[float, str | None, int, bytes], np.ndarray] = {}
 
     def generate(f: np.ndarray, k: int = 0) -> np.ndarray:
         key = (
             float(dancer.temperature),
+            getattr(dancer, "fixed_genre", None),
             k,
             hashlib.sha1(np.ascontiguousarray(f).tobytes()).digest(),
         )
